@@ -1,0 +1,36 @@
+# Two commands matter: `make demo` and `make test`. Both set everything up first.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+OUT     ?= out
+
+.PHONY: demo test setup browser bench clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dask,study,ssfid,test]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+# Debian's Chromium for the real-browser test (root on this machine; skipped where apt is absent).
+browser:
+	@if [ ! -x /usr/bin/chromium ]; then \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; \
+	  else echo "browser: cannot install chromium here (needs root and apt-get); the browser test will skip"; fi; \
+	fi
+
+demo: $(STAMP)
+	$(BIN)/shape-grading build --profile default --out $(OUT)/default
+
+test: $(STAMP) browser
+	$(BIN)/python -m pytest -n 2 -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_spectrum.py
+
+clean:
+	rm -rf $(OUT) .pytest_cache

@@ -1,0 +1,1 @@
+"""Shape metrics (SPEC §4, §5): (test mesh, reference mesh) in, number out."""

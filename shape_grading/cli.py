@@ -1,0 +1,59 @@
+"""``shape-grading`` command line: one subcommand per pipeline step.
+
+Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
+``main(args) -> int``; a module is imported only when its command runs, so
+``shape-grading scores`` does not pay for importing the mesh libraries.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .errors import ShapeGradingError
+
+# command -> (module, one-line help)
+COMMANDS = {
+    "build": ("shape_grading.build", "generate the distorted dataset from a manifest"),
+    "import-official": ("shape_grading.official", "import the published Shape Grading release"),
+    "measure": ("shape_grading.measure", "compute every metric for every distorted mesh"),
+    "simulate": ("shape_grading.simulate", "play tournament sessions with simulated observers"),
+    "scores": ("shape_grading.scores", "aggregate judgments into human scores"),
+    "train-weights": ("shape_grading.train", "learn human-adjusted SAUCD weights"),
+    "report": ("shape_grading.report", "correlation tables, figures and index.html"),
+    "run": ("shape_grading.run", "the main job: build, measure, score, train, report"),
+    "study": ("shape_grading.study", "serve the browser study"),
+}
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    lines = "\n".join(f"  {name:<16}{help_}" for name, (_, help_) in COMMANDS.items())
+    return argparse.ArgumentParser(
+        prog="shape-grading",
+        description="Shape Grading: human-aligned evaluation of 3D shape metrics.",
+        epilog=f"commands:\n{lines}\n\nRun 'shape-grading COMMAND --help' for a command's options.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or argv[0] not in COMMANDS:
+        parser = _top_parser()
+        parser.add_argument("command", choices=list(COMMANDS))
+        parser.parse_args(argv[:1])  # prints usage / help and exits
+        return 2
+    name = argv[0]
+    module = importlib.import_module(COMMANDS[name][0])
+    parser = argparse.ArgumentParser(prog=f"shape-grading {name}", description=COMMANDS[name][1])
+    module.add_arguments(parser)
+    args = parser.parse_args(argv[1:])
+    try:
+        return int(module.main(args) or 0)
+    except ShapeGradingError as exc:
+        print(f"shape-grading {name}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""Reading a built dataset folder (SPEC §3): ``dataset.json``, ``reference/``, ``distorted/``.
+
+``dataset.json`` is written by :mod:`shape_grading.build` (and by ``import-official``)::
+
+    {"format": "shape-grading-dataset/1", "seed": int, "profile": str, "manifest": {...},
+     "software": {...},
+     "objects": {name: {"path": "reference/{name}.ply", "sha256": str,
+                        "vertices": int, "faces": int, ...}},
+     "meshes": [{"name": "{object}_{kind}_{level}", "object": str, "kind": str, "level": int,
+                 "params": {...}, "path": "distorted/{name}.ply", "vertices": int,
+                 "faces": int, "sha256": str, "noop": bool}, ...]}
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import trimesh
+
+from .errors import ShapeGradingError
+from .meshio import load_mesh
+
+FORMAT = "shape-grading-dataset/1"
+
+
+def mesh_name(obj: str, kind: str, level: int) -> str:
+    """The published name of a distorted mesh: ``{object}_{kind}_{level}``."""
+    return f"{obj}_{kind}_{level}"
+
+
+@dataclass(frozen=True)
+class MeshRecord:
+    object: str
+    kind: str
+    level: int
+    path: Path
+
+    @property
+    def name(self) -> str:
+        return mesh_name(self.object, self.kind, self.level)
+
+
+class Dataset:
+    """A dataset folder. ``objects`` in manifest order; ``meshes`` the distorted records."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        index = self.root / "dataset.json"
+        if not index.is_file():
+            raise ShapeGradingError(f"{index}: no dataset here (run 'shape-grading build' first)")
+        try:
+            self.info = json.loads(index.read_text())
+        except json.JSONDecodeError as exc:
+            raise ShapeGradingError(f"{index}: not valid JSON ({exc})") from None
+        if self.info.get("format") != FORMAT:
+            raise ShapeGradingError(f"{index}: unknown format {self.info.get('format')!r}")
+        self.objects: list[str] = list(self.info["objects"])
+        self.meshes: list[MeshRecord] = [
+            MeshRecord(m["object"], m["kind"], int(m["level"]), self.root / m["path"])
+            for m in self.info["meshes"]
+        ]
+
+    def reference_path(self, obj: str) -> Path:
+        try:
+            return self.root / self.info["objects"][obj]["path"]
+        except KeyError:
+            raise ShapeGradingError(f"{self.root}: unknown object {obj!r}") from None
+
+    def meshes_of(self, obj: str) -> list[MeshRecord]:
+        return [m for m in self.meshes if m.object == obj]
+
+    def reference(self, obj: str) -> trimesh.Trimesh:
+        return load_mesh(self.reference_path(obj))
+
