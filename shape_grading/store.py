@@ -1,0 +1,371 @@
+"""The judgment database: one SQLite file holding subjects, sessions and every pairwise choice.
+
+Durability and concurrency:
+
+- WAL journal, ``synchronous=FULL`` (each commit is on disk before ``record`` returns) and a
+  30 s busy timeout, so several threads and processes may write to one file.
+- Every judgment is its own transaction: ``BEGIN IMMEDIATE`` (takes the write lock), re-read the
+  session and its judgments, replay the tournament, validate the choice, insert, commit. A crash
+  loses at most the judgment in flight; an invalid choice leaves the database unchanged.
+- One connection per thread (and per process: a forked child opens its own).
+
+Tables (schema version 2, kept in ``meta.schema_version``):
+
+- ``subjects(id, label, simulated, age_band, gender, created)``
+- ``sessions(id, subject_id, object, stimuli, rounds, seed, render, created, status, accepted,
+  source, source_error)`` — ``stimuli`` is a JSON list of mesh names; ``status`` is ``active``,
+  ``complete`` (all rounds judged) or ``imported`` (final points read from a published file;
+  no pairwise judgments); ``accepted`` / ``source`` / ``source_error`` hold an imported file's
+  screening flag (1 = T, 0 = F), file name and raw error token, NULL for played sessions.
+- ``judgments(id, session_id, round, position, mesh_a, mesh_b, winner, created, response_ms)``
+  — ``position`` is the 0-based order of recording within the session.
+- ``imported_points(session_id, position, mesh, points)`` — final points of imported sessions,
+  ``position`` keeping the file's key order.
+
+Times are ISO 8601 strings (UTC with offset for new rows; imported sessions keep the file's
+local date and time, without offset). ``response_ms`` is in milliseconds.
+"""
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import math
+import os
+import sqlite3
+import threading
+from pathlib import Path
+from typing import Iterator, Mapping, Sequence
+
+from .errors import ShapeGradingError
+from .tournament import SwissTournament, TournamentError
+
+SCHEMA_VERSION = 2
+RENDERS = ("diffuse", "mid", "specular")
+BUSY_TIMEOUT_MS = 30_000
+
+# Version 1: the first layout (no demographics, render, rounds, positions or imports).
+_SCHEMA_V1 = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE subjects (
+    id INTEGER PRIMARY KEY,
+    label TEXT,
+    simulated INTEGER NOT NULL DEFAULT 0 CHECK (simulated IN (0, 1)),
+    created TEXT NOT NULL
+);
+CREATE TABLE sessions (
+    id INTEGER PRIMARY KEY,
+    subject_id INTEGER NOT NULL REFERENCES subjects(id),
+    object TEXT NOT NULL,
+    stimuli TEXT NOT NULL,
+    seed INTEGER,
+    created TEXT NOT NULL,
+    status TEXT NOT NULL
+);
+CREATE TABLE judgments (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    round INTEGER NOT NULL,
+    mesh_a TEXT NOT NULL,
+    mesh_b TEXT NOT NULL,
+    winner TEXT NOT NULL,
+    created TEXT NOT NULL,
+    response_ms REAL
+);
+CREATE INDEX judgments_session ON judgments(session_id);
+INSERT INTO meta VALUES ('schema_version', '1');
+"""
+
+# Version 1 -> 2: demographics, render, rounds, recording positions, imported sessions.
+_UPGRADE_1_TO_2 = """
+ALTER TABLE subjects ADD COLUMN age_band TEXT;
+ALTER TABLE subjects ADD COLUMN gender TEXT;
+ALTER TABLE sessions ADD COLUMN rounds INTEGER NOT NULL DEFAULT 6;
+ALTER TABLE sessions ADD COLUMN render TEXT NOT NULL DEFAULT 'diffuse';
+ALTER TABLE sessions ADD COLUMN accepted INTEGER;
+ALTER TABLE sessions ADD COLUMN source TEXT;
+ALTER TABLE sessions ADD COLUMN source_error TEXT;
+ALTER TABLE judgments ADD COLUMN position INTEGER;
+UPDATE judgments SET position = (
+    SELECT COUNT(*) FROM judgments AS earlier
+    WHERE earlier.session_id = judgments.session_id AND earlier.id < judgments.id);
+CREATE UNIQUE INDEX judgments_position ON judgments(session_id, position);
+CREATE TABLE imported_points (
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    position INTEGER NOT NULL,
+    mesh TEXT NOT NULL,
+    points INTEGER NOT NULL,
+    PRIMARY KEY (session_id, position)
+);
+CREATE INDEX sessions_object ON sessions(object);
+UPDATE meta SET value = '2' WHERE key = 'schema_version';
+"""
+
+# from-version -> script bringing the file to from-version + 1
+_UPGRADES = {1: _UPGRADE_1_TO_2}
+
+
+class StoreError(ShapeGradingError):
+    """The database file is unusable or a request names something that is not in it."""
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _statements(script: str) -> list[str]:
+    return [s.strip() for s in script.split(";") if s.strip()]
+
+
+class JudgmentStore:
+    """One SQLite judgment file; safe to share between threads and processes."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if self.path.exists() and not self.path.is_file():
+            raise StoreError(f"{self.path}: not a file")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._local = threading.local()
+        self._upgrade()
+
+    # ---- connections and transactions ---------------------------------------------------
+    def _con(self) -> sqlite3.Connection:
+        con = getattr(self._local, "con", None)
+        if con is None or self._local.pid != os.getpid():
+            try:
+                con = sqlite3.connect(self.path, isolation_level=None, timeout=BUSY_TIMEOUT_MS / 1000)
+                con.row_factory = sqlite3.Row
+                con.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+                con.execute("PRAGMA journal_mode = WAL")
+                con.execute("PRAGMA synchronous = FULL")
+                con.execute("PRAGMA foreign_keys = ON")
+            except sqlite3.DatabaseError as exc:
+                raise StoreError(f"{self.path}: not a usable SQLite database ({exc})") from None
+            self._local.con, self._local.pid = con, os.getpid()
+        return con
+
+    @contextlib.contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction holding the database's write lock; rolled back on any error."""
+        con = self._con()
+        con.execute("BEGIN IMMEDIATE")
+        try:
+            yield con
+        except BaseException:
+            con.execute("ROLLBACK")
+            raise
+        con.execute("COMMIT")
+
+    def close(self) -> None:
+        """Close this thread's connection (a later call reopens one)."""
+        con = getattr(self._local, "con", None)
+        if con is not None:
+            con.close()
+            self._local.con = None
+
+    def __enter__(self) -> "JudgmentStore":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---- schema ---------------------------------------------------------------------------
+    def schema_version(self) -> int:
+        return self._version(self._con())
+
+    def _version(self, con: sqlite3.Connection) -> int:
+        try:
+            if not con.execute("SELECT 1 FROM sqlite_master WHERE name = 'meta'").fetchone():
+                if con.execute("SELECT 1 FROM sqlite_master").fetchone():
+                    raise StoreError(f"{self.path}: an SQLite file, but not a judgment database")
+                return 0
+            row = con.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: not a usable SQLite database ({exc})") from None
+        if row is None:
+            raise StoreError(f"{self.path}: meta table without schema_version")
+        return int(row[0])
+
+    def _upgrade(self) -> None:
+        """Create the schema, or bring an older file up to SCHEMA_VERSION, in one transaction."""
+        with self._write() as con:
+            version = self._version(con)
+            if version > SCHEMA_VERSION:
+                raise StoreError(f"{self.path}: schema version {version} is newer than this "
+                                 f"program's ({SCHEMA_VERSION}); upgrade shape-grading")
+            scripts = [_SCHEMA_V1] if version == 0 else []
+            scripts += [_UPGRADES[v] for v in range(max(version, 1), SCHEMA_VERSION)]
+            for script in scripts:
+                for statement in _statements(script):
+                    con.execute(statement)
+
+    # ---- subjects and sessions ----------------------------------------------------------
+    def add_subject(self, *, label: str | None = None, simulated: bool = False,
+                    age_band: str | None = None, gender: str | None = None) -> int:
+        with self._write() as con:
+            cur = con.execute(
+                "INSERT INTO subjects (label, simulated, age_band, gender, created) "
+                "VALUES (?, ?, ?, ?, ?)", (label, int(bool(simulated)), age_band, gender, _now()))
+            return int(cur.lastrowid)
+
+    def subjects(self) -> list[dict]:
+        rows = self._con().execute("SELECT * FROM subjects ORDER BY id").fetchall()
+        return [dict(r, simulated=bool(r["simulated"])) for r in rows]
+
+    @staticmethod
+    def _check_subject(con: sqlite3.Connection, subject_id: int) -> None:
+        if not con.execute("SELECT 1 FROM subjects WHERE id = ?", (subject_id,)).fetchone():
+            raise StoreError(f"unknown subject {subject_id!r}")
+
+    @staticmethod
+    def _check_session_fields(obj: str, render: str) -> None:
+        if not isinstance(obj, str) or not obj:
+            raise StoreError(f"object must be a non-empty name, got {obj!r}")
+        if render not in RENDERS:
+            raise StoreError(f"render must be one of {', '.join(RENDERS)}, got {render!r}")
+
+    def start_session(self, subject_id: int, object: str, stimuli: Sequence[str], seed: int,
+                      render: str = "diffuse", rounds: int = 6) -> int:
+        """A new session of ``subject_id`` grading ``stimuli`` (mesh names) of ``object``."""
+        self._check_session_fields(object, render)
+        t = SwissTournament(stimuli, rounds=rounds, seed=seed)  # validates stimuli/rounds/seed
+        with self._write() as con:
+            self._check_subject(con, subject_id)
+            cur = con.execute(
+                "INSERT INTO sessions (subject_id, object, stimuli, rounds, seed, render, created,"
+                " status) VALUES (?, ?, ?, ?, ?, ?, ?, 'active')",
+                (subject_id, object, json.dumps(list(t.stimuli)), t.rounds, t.seed, render, _now()))
+            return int(cur.lastrowid)
+
+    def import_session(self, subject_id: int, object: str, points: Mapping[str, int], *,
+                       render: str, created: str, accepted: bool | None = None,
+                       source: str | None = None, source_error: str | None = None,
+                       rounds: int = 6) -> int:
+        """Store a finished session known only by its final points (e.g. a published file)."""
+        self._check_session_fields(object, render)
+        if not points:
+            raise StoreError(f"{source or 'imported session'}: no points")
+        for mesh, p in points.items():
+            if not isinstance(mesh, str) or not mesh:
+                raise StoreError(f"{source or 'imported session'}: bad mesh name {mesh!r}")
+            if isinstance(p, bool) or not isinstance(p, int) or not 0 <= p <= rounds:
+                raise StoreError(f"{source or 'imported session'}: {mesh}: points must be an "
+                                 f"integer in 0..{rounds}, got {p!r}")
+        with self._write() as con:
+            self._check_subject(con, subject_id)
+            cur = con.execute(
+                "INSERT INTO sessions (subject_id, object, stimuli, rounds, seed, render, created,"
+                " status, accepted, source, source_error)"
+                " VALUES (?, ?, ?, ?, NULL, ?, ?, 'imported', ?, ?, ?)",
+                (subject_id, object, json.dumps(list(points)), rounds, render, created,
+                 None if accepted is None else int(bool(accepted)), source, source_error))
+            sid = int(cur.lastrowid)
+            con.executemany(
+                "INSERT INTO imported_points (session_id, position, mesh, points) VALUES (?,?,?,?)",
+                [(sid, i, m, p) for i, (m, p) in enumerate(points.items())])
+            return sid
+
+    def sessions(self, object: str | None = None) -> list[dict]:
+        """Every session (of ``object`` if given), oldest first, with its subject's fields.
+
+        Keys: id, subject_id, label, simulated, age_band, gender, object, stimuli (list), rounds,
+        seed, render, created, status, complete (bool), imported (bool), accepted, source,
+        source_error, n_judgments.
+        """
+        sql = ("SELECT s.*, u.label, u.simulated, u.age_band, u.gender,"
+               " (SELECT COUNT(*) FROM judgments j WHERE j.session_id = s.id) AS n_judgments"
+               " FROM sessions s JOIN subjects u ON u.id = s.subject_id")
+        args: tuple = ()
+        if object is not None:
+            sql, args = sql + " WHERE s.object = ?", (object,)
+        rows = self._con().execute(sql + " ORDER BY s.id", args).fetchall()
+        out = []
+        for r in rows:
+            d = dict(r)
+            d["stimuli"] = json.loads(d["stimuli"])
+            d["simulated"] = bool(d["simulated"])
+            d["complete"] = d["status"] in ("complete", "imported")
+            d["imported"] = d["status"] == "imported"
+            out.append(d)
+        return out
+
+    # ---- judgments ------------------------------------------------------------------------
+    def _session_row(self, con: sqlite3.Connection, session_id: int) -> sqlite3.Row:
+        row = con.execute("SELECT * FROM sessions WHERE id = ?", (session_id,)).fetchone()
+        if row is None:
+            raise StoreError(f"unknown session {session_id!r}")
+        return row
+
+    def _replay(self, con: sqlite3.Connection, session_id: int) -> SwissTournament:
+        row = self._session_row(con, session_id)
+        if row["status"] == "imported":
+            raise TournamentError(f"session {session_id} was imported with final points only; "
+                                  "it has no tournament to replay or continue")
+        t = SwissTournament(json.loads(row["stimuli"]), rounds=row["rounds"], seed=row["seed"])
+        for j in con.execute("SELECT round, mesh_a, mesh_b, winner FROM judgments"
+                             " WHERE session_id = ? ORDER BY position", (session_id,)):
+            if j["round"] != t.round:
+                raise StoreError(f"{self.path}: session {session_id}: stored judgment for round "
+                                 f"{j['round']} where round {t.round} was expected")
+            t.record((j["mesh_a"], j["mesh_b"]), j["winner"])
+        return t
+
+    def tournament(self, session_id: int) -> SwissTournament:
+        """The session's tournament, rebuilt from its stored judgments."""
+        con = self._con()
+        con.execute("BEGIN")  # one consistent snapshot
+        try:
+            return self._replay(con, session_id)
+        finally:
+            con.execute("COMMIT")
+
+    def record(self, session_id: int, pair: Sequence[str], winner: str,
+               response_ms: float | None = None) -> SwissTournament:
+        """Record one choice in its own transaction; return the updated tournament.
+
+        Invalid (unknown session or mesh, pair not in the current round, already judged,
+        winner not in the pair, complete session) → TournamentError / StoreError, nothing written.
+        """
+        if response_ms is not None:
+            if isinstance(response_ms, bool) or not isinstance(response_ms, (int, float)) \
+                    or not math.isfinite(response_ms) or response_ms < 0:
+                raise TournamentError(f"response_ms must be a non-negative number of "
+                                      f"milliseconds, got {response_ms!r}")
+        with self._write() as con:
+            t = self._replay(con, session_id)
+            a, b = t.check(pair, winner)
+            rnd, position = t.round, len(t.history)
+            t.record((a, b), winner)
+            con.execute(
+                "INSERT INTO judgments (session_id, round, position, mesh_a, mesh_b, winner,"
+                " created, response_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (session_id, rnd, position, a, b, winner, _now(),
+                 None if response_ms is None else float(response_ms)))
+            if t.complete:
+                con.execute("UPDATE sessions SET status = 'complete' WHERE id = ?", (session_id,))
+        return t
+
+    def judgments(self, session_id: int) -> list[dict]:
+        """The session's judgments in recording order (keys as the table's columns)."""
+        con = self._con()
+        self._session_row(con, session_id)
+        rows = con.execute("SELECT * FROM judgments WHERE session_id = ? ORDER BY position",
+                           (session_id,)).fetchall()
+        return [dict(r) for r in rows]
+
+    def points(self, session_id: int) -> dict[str, int]:
+        """Final (or, for an unfinished session, current) points, keyed by mesh name.
+
+        Played sessions list meshes in stimulus order, imported ones in the file's order.
+        """
+        con = self._con()
+        con.execute("BEGIN")
+        try:
+            row = self._session_row(con, session_id)
+            if row["status"] == "imported":
+                return {r["mesh"]: r["points"] for r in con.execute(
+                    "SELECT mesh, points FROM imported_points WHERE session_id = ?"
+                    " ORDER BY position", (session_id,))}
+            return dict(self._replay(con, session_id).points)
+        finally:
+            con.execute("COMMIT")
