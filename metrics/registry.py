@@ -1,0 +1,132 @@
+"""The metric registry: ``METRICS`` (name → :class:`Metric`) and :func:`get`.
+
+Every metric is called as ``metric(test_mesh, reference_mesh, **options) -> float``; options are
+keyword arguments with the SPEC defaults (``samples=30000``, ``seed=0``, ``tau=0.01``,
+``resolution=128``, ``weights=None``, ``cache_dir=None``). A metric rejects options it does not
+take; :meth:`Metric.accepted` picks a metric's own options out of a shared dict.
+"""
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from . import distance, volume
+
+
+class MetricUnavailable(RuntimeError):
+    """The metric cannot run here (missing optional package or weights file); never a number."""
+
+
+class UnknownMetric(ValueError):
+    """A metric name that is not in the registry."""
+
+
+@dataclass(frozen=True)
+class Metric:
+    name: str
+    lower_is_better: bool
+    description: str
+    function: Callable[..., float]
+    options: tuple[str, ...]
+
+    def __call__(self, test_mesh, reference_mesh, **options) -> float:
+        unknown = sorted(set(options) - set(self.options))
+        if unknown:
+            raise TypeError(f"metric {self.name!r} takes no option(s) {unknown}; "
+                            f"its options are {list(self.options)}")
+        return float(self.function(test_mesh, reference_mesh, **options))
+
+    def accepted(self, options: dict) -> dict:
+        """The entries of ``options`` this metric takes."""
+        return {k: v for k, v in options.items() if k in self.options}
+
+
+def _ssfid(test_mesh, reference_mesh, weights=None, resolution=volume.DEFAULT_RESOLUTION):
+    from .ssfid import ssfid
+
+    return ssfid(test_mesh, reference_mesh, weights=weights, resolution=resolution)
+
+
+def _saucd_weights(weights):
+    """None → None (all ones); a path → the file's weights; else an array of 20 weights."""
+    if weights is None:
+        return None
+    if isinstance(weights, (str, bytes)) or hasattr(weights, "__fspath__"):
+        from . import load_weights
+
+        return load_weights(weights)
+    return np.asarray(weights, dtype=np.float64)
+
+
+def _saucd(operator: str, weighted: bool):
+    def metric(test_mesh, reference_mesh, cache_dir=None, test_spectrum=None,
+               reference_spectrum=None, weights=None):
+        from . import SpectrumCache, saucd_from_spectra, spectrum
+
+        def spec(mesh, given):
+            if given is not None:
+                return given
+            if cache_dir is not None:
+                return SpectrumCache(cache_dir).get_or_compute(mesh, operator)
+            return spectrum(mesh, operator=operator)
+
+        w = _saucd_weights(weights) if weighted else None
+        return saucd_from_spectra(spec(test_mesh, test_spectrum),
+                                  spec(reference_mesh, reference_spectrum), weights=w)
+
+    return metric
+
+
+_DISTANCE = ("samples", "seed")
+_SAUCD = ("cache_dir", "test_spectrum", "reference_spectrum")
+_SAMPLING = "30k area-weighted seeded samples per mesh, D = reference bbox diagonal"
+
+METRICS: dict[str, Metric] = {m.name: m for m in [
+    Metric("chamfer", True,
+           f"mean squared NN distance test→ref + mean squared ref→test (sum of both means), in "
+           f"units of D²; {_SAMPLING}",
+           distance.chamfer, _DISTANCE),
+    Metric("fscore", False,
+           "harmonic mean of precision (test samples within τ of ref samples) and recall (ref "
+           f"within τ of test), τ = 0.01·D, in [0, 1]; {_SAMPLING}",
+           distance.fscore, _DISTANCE + ("tau",)),
+    Metric("iou", False,
+           "volumetric IoU of the two solids (surface voxels + interior by ray winding/parity) on "
+           "one 128³ grid over the union of both bounding boxes, in [0, 1]",
+           volume.iou, ("resolution",)),
+    Metric("uhd", True,
+           f"unidirectional Hausdorff: max over reference samples of the NN distance to the test "
+           f"samples, in units of D; {_SAMPLING}",
+           distance.uhd, _DISTANCE),
+    Metric("hausdorff", True,
+           f"symmetric Hausdorff: max of both directed sample Hausdorff distances, in units of D; "
+           f"{_SAMPLING}",
+           distance.hausdorff, _DISTANCE),
+    Metric("ssfid", True,
+           "single-shape FID (Wu & Zheng 2022) of layer-2 features of their ShapeNet classifier "
+           "(Clsshapenet_128.pth, user-supplied) on one cubic 128³ grid; unitless",
+           _ssfid, ("weights", "resolution")),
+    Metric("saucd", True,
+           "SAUCD: area between the unit-area cotan-DLBO spectra (SPEC §4), scale-free, in [0, 2]",
+           _saucd("cotan", weighted=False), _SAUCD),
+    Metric("saucd_topo", True,
+           "SAUCD with the graph (topology) Laplacian D − A (SPEC §4.9), in [0, 2]",
+           _saucd("topology", weighted=False), _SAUCD),
+    Metric("saucd_weighted", True,
+           "human-adjusted SAUCD: spectrum difference weighted by 20 learned knot weights "
+           "(SPEC §4.8; all ones = plain SAUCD)",
+           _saucd("cotan", weighted=True), _SAUCD + ("weights",)),
+]}
+
+
+def get(name: str) -> Metric:
+    """The registered metric ``name``; an unknown name gets a "did you mean" error."""
+    try:
+        return METRICS[name]
+    except KeyError:
+        close = difflib.get_close_matches(str(name), list(METRICS), n=3)
+        hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+        raise UnknownMetric(f"unknown metric {name!r}{hint} (known: {', '.join(METRICS)})") from None

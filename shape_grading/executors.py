@@ -1,0 +1,102 @@
+"""Where the work runs: a ``concurrent.futures.Executor`` on a local process pool or on Dask.
+
+- ``local``: a ``ProcessPoolExecutor`` with the ``spawn`` start method. The machine's cores are
+  divided between the workers: each worker's BLAS/OpenMP pools get ``cores // jobs`` threads
+  (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` are set in the environment
+  the workers are spawned with, and again through ``threadpoolctl`` when it is installed).
+- ``dask``: ``distributed.Client.get_executor()``. With ``scheduler`` (``tcp://host:port``) it
+  joins a running cluster; without, it starts a ``LocalCluster`` of ``jobs`` single-threaded worker
+  processes for the duration. ``dask.distributed`` is an optional extra, imported only here.
+"""
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor
+from typing import Iterator
+
+from .errors import ShapeGradingError
+
+EXECUTORS = ("local", "dask")
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def default_jobs() -> int:
+    """Worker count when none is given: the number of usable cores."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _limit_threads(threads: int) -> None:
+    """Worker initializer: cap the BLAS/OpenMP thread pools at ``threads``."""
+    for var in _THREAD_VARS:
+        os.environ[var] = str(threads)
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return
+    threadpool_limits(threads)
+
+
+@contextlib.contextmanager
+def _worker_environment(threads: int) -> Iterator[None]:
+    """Set the thread variables while workers are spawned, restore them afterwards."""
+    saved = {var: os.environ.get(var) for var in _THREAD_VARS}
+    os.environ.update({var: str(threads) for var in _THREAD_VARS})
+    try:
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+
+@contextlib.contextmanager
+def local_executor(jobs: int | None = None) -> Iterator[Executor]:
+    jobs = jobs or default_jobs()
+    threads = max(1, default_jobs() // jobs)
+    with _worker_environment(threads):
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_limit_threads, initargs=(threads,))
+        try:
+            yield pool
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def dask_executor(jobs: int | None = None, scheduler: str | None = None) -> Iterator[Executor]:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ShapeGradingError(
+            "--executor dask needs dask.distributed: pip install 'shape-grading[dask]'") from None
+    with contextlib.ExitStack() as stack:
+        if scheduler:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout="30s"))
+            except OSError as exc:
+                raise ShapeGradingError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+        else:
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=jobs or default_jobs(), threads_per_worker=1, processes=True,
+                dashboard_address=None, env={var: "1" for var in _THREAD_VARS}))
+            client = stack.enter_context(Client(cluster))
+        yield client.get_executor()
+
+
+def make_executor(kind: str = "local", jobs: int | None = None,
+                  scheduler: str | None = None) -> contextlib.AbstractContextManager[Executor]:
+    """A context manager yielding the executor ``kind`` (``local`` or ``dask``)."""
+    if kind == "local":
+        if scheduler:
+            raise ShapeGradingError("--scheduler needs --executor dask")
+        return local_executor(jobs)
+    if kind == "dask":
+        return dask_executor(jobs, scheduler)
+    raise ShapeGradingError(f"unknown executor {kind!r} (choose from {', '.join(EXECUTORS)})")
