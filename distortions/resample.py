@@ -1,0 +1,53 @@
+"""Re-meshing distortions: ``poissonReconNoise`` (pymeshlab) and ``lowerResolution``
+(fast-simplification)."""
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from .common import new_mesh, round_half_up
+from .sampling import poisson_disk_sample
+
+
+def poisson_reconstruction(
+    mesh: trimesh.Trimesh, s: float, depth: int, rng: np.random.Generator
+) -> trimesh.Trimesh:
+    """Screened Poisson surface of round(s·N) Poisson-disk samples (N = vertex count).
+
+    Each sample carries the normal of the face it lies on. pymeshlab runs single-threaded
+    (``threads=1``), the only setting in which it is repeatable; unreferenced vertices are dropped.
+    """
+    import pymeshlab  # heavy; only this distortion needs it
+
+    points, face_index = poisson_disk_sample(mesh, round_half_up(s * len(mesh.vertices)), rng)
+    normals = np.asarray(mesh.face_normals, dtype=np.float64)[face_index]
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=points, v_normals_matrix=normals))
+    ms.generate_surface_reconstruction_screened_poisson(depth=int(depth), threads=1)
+    out = ms.current_mesh()
+    result = new_mesh(out.vertex_matrix(), out.face_matrix())
+    result.remove_unreferenced_vertices()
+    return new_mesh(result.vertices, result.faces)
+
+
+def decimate(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
+    """Quadric edge-collapse decimation to ``faces`` triangles (fast-simplification).
+
+    fast-simplification reaches the target exactly on the meshes tried (closed and open).
+    A mesh already at or below the target comes back as an unchanged copy with
+    ``metadata["noop"] = True``.
+    """
+    import fast_simplification
+
+    if len(mesh.faces) <= faces:
+        copy = new_mesh(mesh.vertices, mesh.faces)
+        copy.metadata["noop"] = True
+        return copy
+    v, f = fast_simplification.simplify(
+        np.asarray(mesh.vertices, dtype=np.float64),
+        np.asarray(mesh.faces, dtype=np.int64),
+        target_count=int(faces),
+    )
+    result = new_mesh(v, f)
+    result.remove_unreferenced_vertices()
+    return new_mesh(result.vertices, result.faces)

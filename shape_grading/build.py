@@ -1,0 +1,274 @@
+"""``shape-grading build``: generate the dataset of SPEC §3 from a manifest profile.
+
+Output: ``OUT/reference/{object}.ply``, ``OUT/distorted/{object}_{kind}_{level}.ply`` and
+``OUT/dataset.json`` (format in :mod:`shape_grading.dataset`). Every file is written atomically.
+
+Determinism: the mesh ``{object}_{kind}_{level}`` draws from its own random stream, seeded with
+the manifest seed and the sha256 of the mesh name (:func:`stream_seed`), so a mesh does not depend
+on which other meshes are built, in which order, or by how many processes.
+
+Resuming: each output carries a recipe key (sha256 of its inputs: parameters, reference hash,
+seed, software versions). Finished outputs are journaled in ``OUT/.build-journal.json`` as they
+complete; a rerun skips every output whose key and file hash still match and redoes the rest.
+``dataset.json`` is written at the end, and the journal removed.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import platform
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from importlib import metadata
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+import trimesh
+from tqdm import tqdm
+
+import distortions
+from distortions.resample import decimate
+
+from .dataset import FORMAT, mesh_name
+from .errors import ShapeGradingError
+from .fileio import sha256_file, write_json
+from .manifest import ManifestError, ObjectSpec, Recipe, resolve
+from .meshio import load_mesh, save_ply, validate
+
+JOURNAL = ".build-journal.json"
+_VERSIONED = ("shape-grading", "numpy", "scipy", "trimesh", "pymeshlab", "fast-simplification")
+
+
+def software_versions() -> dict[str, str]:
+    """Versions that can change the output bytes (part of every recipe key)."""
+    versions = {"python": platform.python_version()}
+    for dist in _VERSIONED:
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            versions[dist] = "not installed"
+    return versions
+
+
+def stream_seed(seed: int, name: str) -> list[int]:
+    """Entropy of the random stream of mesh ``name``: the seed, then sha256(name) as 8 uint32."""
+    words = np.frombuffer(hashlib.sha256(name.encode("utf-8")).digest(), dtype="<u4")
+    return [int(seed)] + [int(w) for w in words]
+
+
+def content_key(value) -> str:
+    """sha256 of a JSON-ready value in canonical form (sorted keys, no spaces)."""
+    return hashlib.sha256(json.dumps(value, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+# --- the two kinds of work, run in the main process or in pool workers -------------------------
+
+def prepare_reference(spec: ObjectSpec) -> tuple[trimesh.Trimesh, bool]:
+    """Load an object's source and prepare it (component, subdivide, faces); return (mesh, decimated)."""
+    mesh = load_mesh(spec.path)
+    if spec.component == "largest":
+        parts = mesh.split(only_watertight=False)
+        biggest = max(range(len(parts)), key=lambda i: (len(parts[i].faces), -i))
+        mesh = validate(parts[biggest].vertices, parts[biggest].faces, source=str(spec.path))
+    for _ in range(spec.subdivide):
+        v, f = trimesh.remesh.subdivide(mesh.vertices, mesh.faces)
+        mesh = validate(v, f, source=str(spec.path))
+    decimated = spec.faces is not None and len(mesh.faces) > spec.faces
+    if decimated:
+        small = decimate(mesh, spec.faces)
+        mesh = validate(small.vertices, small.faces, source=str(spec.path))
+    return mesh, decimated
+
+
+def _make_reference(spec: ObjectSpec, out: Path) -> dict:
+    mesh, decimated = prepare_reference(spec)
+    path = out / "reference" / f"{spec.name}.ply"
+    save_ply(mesh, path)
+    return {"vertices": len(mesh.vertices), "faces": len(mesh.faces), "decimated": decimated,
+            "sha256": sha256_file(path)}
+
+
+def _make_distorted(task: dict) -> dict:
+    reference = load_mesh(task["reference"])
+    result = distortions.apply(reference, task["kind"], task["level"], task["seed"], task["params"])
+    noop = bool(result.metadata.get("noop", False))
+    mesh = validate(result.vertices, result.faces, source=task["name"])
+    save_ply(mesh, task["out"])
+    return {"vertices": len(mesh.vertices), "faces": len(mesh.faces), "noop": noop,
+            "sha256": sha256_file(task["out"])}
+
+
+# --- bookkeeping ---------------------------------------------------------------------------
+
+def _previous_records(out: Path) -> dict[str, dict]:
+    """Records of earlier runs (dataset.json, then the journal), by output path."""
+    records: dict[str, dict] = {}
+    for file in (out / "dataset.json", out / JOURNAL):
+        try:
+            info = json.loads(file.read_text())
+        except (OSError, ValueError):
+            continue
+        for rec in list(info.get("objects", {}).values()) + list(info.get("meshes", [])):
+            if isinstance(rec, dict) and "path" in rec and "key" in rec:
+                records[rec["path"]] = rec
+    return records
+
+
+def _still_valid(out: Path, rec: dict | None, key: str) -> bool:
+    if rec is None or rec.get("key") != key:
+        return False
+    path = out / rec["path"]
+    return path.is_file() and sha256_file(path) == rec.get("sha256")
+
+
+def _run(jobs: int, calls: list[tuple], on_done, desc: str, progress: bool) -> None:
+    """Run ``fn(*args)`` for each ``(label, fn, args)``; ``on_done(label, result)`` as each ends."""
+    bar = tqdm(total=len(calls), desc=desc, unit="mesh", file=sys.stderr, disable=not progress)
+    try:
+        if jobs <= 1 or len(calls) <= 1:
+            for label, fn, args in calls:
+                on_done(label, _call(label, fn, args))
+                bar.update()
+            return
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn"))
+        try:
+            futures = {pool.submit(_call, label, fn, args): label for label, fn, args in calls}
+            for future in as_completed(futures):
+                on_done(futures[future], future.result())
+                bar.update()
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)  # finished work stays journaled
+            raise
+        pool.shutdown()
+    finally:
+        bar.close()
+
+
+def _call(label: str, fn, args):
+    try:
+        return fn(*args)
+    except ShapeGradingError:
+        raise
+    except Exception as exc:  # a failure deep inside a mesh library: say which output it was
+        raise ShapeGradingError(f"{label}: failed ({type(exc).__name__}: {exc})") from exc
+
+
+# --- the build -----------------------------------------------------------------------------
+
+def build_dataset(
+    out: str | Path,
+    manifest: str | Path | None = None,
+    profile: str = "default",
+    objects: Iterable[str] | None = None,
+    extra_meshes: Mapping[str, str | Path] | Iterable[tuple[str, str | Path]] | None = None,
+    jobs: int = 1,
+    progress: bool = True,
+) -> Path:
+    """Build (or finish building) the dataset of ``profile`` into ``out``; return ``out``.
+
+    The manifest and every input file are checked first (``ManifestError``); then references,
+    then the 28 distorted meshes per object. ``jobs > 1`` uses a process pool with the same result.
+    """
+    recipe = resolve(manifest, profile, objects, extra_meshes)
+    if jobs < 1:
+        raise ManifestError(f"--jobs must be at least 1, got {jobs}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    software = software_versions()
+    previous = _previous_records(out)
+    done: dict[str, dict] = {}  # output path -> record, for everything finished
+    journal_base = {"format": FORMAT, "complete": False}
+
+    def finish(record: dict) -> None:
+        done[record["path"]] = record
+        write_json(out / JOURNAL, {**journal_base, "meshes": sorted(done.values(), key=lambda r: r["path"])})
+
+    # references
+    calls, pending_refs = [], {}
+    for spec in recipe.objects:
+        rel = f"reference/{spec.name}.ply"
+        key = content_key({"source_sha256": sha256_file(spec.path), "prepare": spec.to_json(),
+                           "software": software})
+        base = {"object": spec.name, "path": rel, "key": key, "source": spec.source,
+                "prepare": spec.to_json()}
+        if _still_valid(out, previous.get(rel), key):
+            done[rel] = previous[rel]
+        else:
+            pending_refs[rel] = base
+            calls.append((rel, _make_reference, (spec, out)))
+    _run(jobs, calls, lambda rel, res: finish({**pending_refs[rel], **res}), "references", progress)
+
+    # distorted meshes
+    calls, pending = [], {}
+    for spec in recipe.objects:
+        ref_rec = done[f"reference/{spec.name}.ply"]
+        for kind in distortions.KINDS:
+            for level in distortions.LEVELS:
+                name = mesh_name(spec.name, kind, level)
+                rel = f"distorted/{name}.ply"
+                params = recipe.params[kind][level]
+                key = content_key({"name": name, "params": params, "seed": recipe.seed,
+                                   "reference_sha256": ref_rec["sha256"], "software": software})
+                base = {"name": name, "object": spec.name, "kind": kind, "level": level,
+                        "params": params, "path": rel, "key": key}
+                if _still_valid(out, previous.get(rel), key):
+                    done[rel] = previous[rel]
+                    continue
+                pending[rel] = base
+                task = {"reference": str(out / ref_rec["path"]), "out": str(out / rel), "name": name,
+                        "kind": kind, "level": level, "params": params,
+                        "seed": stream_seed(recipe.seed, name)}
+                calls.append((rel, _make_distorted, (task,)))
+    _run(jobs, calls, lambda rel, res: finish({**pending[rel], **res}), "distorted", progress)
+
+    info = _dataset_info(recipe, software, done)
+    for warning in info["warnings"]:
+        tqdm.write(f"warning: {warning}", file=sys.stderr)
+    write_json(out / "dataset.json", info)
+    (out / JOURNAL).unlink(missing_ok=True)
+    return out
+
+
+def _dataset_info(recipe: Recipe, software: dict, done: dict[str, dict]) -> dict:
+    objects = {s.name: done[f"reference/{s.name}.ply"] for s in recipe.objects}
+    meshes = [done[f"distorted/{mesh_name(s.name, k, lv)}.ply"]
+              for s in recipe.objects for k in distortions.KINDS for lv in distortions.LEVELS]
+    warnings = [f"{m['name']}: reference has {objects[m['object']]['faces']} faces, at or below the "
+                f"target {m['params']['faces']}; the mesh is an unchanged copy (noop)"
+                for m in meshes if m["noop"]]
+    return {"format": FORMAT, "source": "build", "profile": recipe.profile, "seed": recipe.seed,
+            "manifest": recipe.to_json(), "software": software, "objects": objects,
+            "meshes": meshes, "warnings": warnings}
+
+
+# --- command line ----------------------------------------------------------------------------
+
+def _mesh_option(text: str) -> tuple[str, str]:
+    name, sep, path = text.partition("=")
+    if not sep or not name or not path:
+        raise argparse.ArgumentTypeError(f"expected NAME=PATH, got {text!r}")
+    return name, path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--manifest", type=Path, default=None,
+                        help="recipe file (default: the repository's data_manifest.yaml)")
+    parser.add_argument("--profile", default="default", help="profile of the manifest (default, quick, ...)")
+    parser.add_argument("--out", type=Path, default=None, help="dataset folder (default: out/PROFILE)")
+    parser.add_argument("--objects", default=None,
+                        help="comma-separated subset of the profile's objects (default: all)")
+    parser.add_argument("--mesh", action="append", type=_mesh_option, default=[], metavar="NAME=PATH",
+                        help="add your own reference mesh as object NAME (repeatable; used as is)")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+
+
+def main(args: argparse.Namespace) -> int:
+    out = args.out if args.out is not None else Path("out") / args.profile
+    objects = [o.strip() for o in args.objects.split(",") if o.strip()] if args.objects else None
+    build_dataset(out, manifest=args.manifest, profile=args.profile, objects=objects,
+                  extra_meshes=args.mesh, jobs=args.jobs)
+    print(out / "dataset.json")
+    return 0
