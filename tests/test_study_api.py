@@ -1,0 +1,403 @@
+"""The browser study's HTTP API, in process (fastapi.testclient): sessions, resume, rejections,
+mesh buffers, admin export, concurrent subjects."""
+from __future__ import annotations
+
+import io
+import json
+import sqlite3
+import threading
+import zipfile
+
+import numpy as np
+import pytest
+import trimesh
+from fastapi.testclient import TestClient
+
+from shape_grading.dataset import FORMAT, Dataset
+from shape_grading.errors import ShapeGradingError
+from shape_grading.fileio import sha256_file, write_json
+from shape_grading.meshio import load_mesh, save_ply
+from shape_grading.store import JudgmentStore
+from shape_grading.study import meshbuf
+from shape_grading.study.app import create_app
+
+KINDS = ("impulse", "lowerResolution", "outlyingReconNoise", "poissonReconNoise", "smoothness",
+         "unproportionalScaling", "whiteNoise")
+ADMIN = "test-admin-token"
+
+
+def make_dataset(root, objects=("bunny", "cup"), reference=None, names=None, seed=0):
+    """A small dataset folder (SPEC §3): each object's reference and its distorted meshes.
+
+    ``reference(obj)`` builds the reference mesh (default: an 80-face icosphere stretched per
+    object); distorted meshes are the reference with Gaussian vertex noise growing with level.
+    ``names`` lists (kind, level) pairs (default: all 28).
+    """
+    rng = np.random.default_rng(seed)
+    names = names or [(k, lv) for k in KINDS for lv in (1, 2, 3, 4)]
+    info = {"format": FORMAT, "seed": seed, "profile": "test", "manifest": {}, "software": {},
+            "objects": {}, "meshes": []}
+    for i, obj in enumerate(objects):
+        ref = reference(obj) if reference else trimesh.creation.icosphere(subdivisions=1)
+        if not reference:
+            ref.vertices = ref.vertices * [1.0 + 0.3 * i, 1.0, 0.8] + [2.0, -1.0, 0.5]
+        path = root / "reference" / f"{obj}.ply"
+        save_ply(ref, path)
+        info["objects"][obj] = {"path": f"reference/{obj}.ply", "sha256": sha256_file(path),
+                                "vertices": len(ref.vertices), "faces": len(ref.faces)}
+        for kind, level in names:
+            name = f"{obj}_{kind}_{level}"
+            noisy = trimesh.Trimesh(ref.vertices + rng.normal(0, 0.01 * level, ref.vertices.shape),
+                                    ref.faces, process=False)
+            path = root / "distorted" / f"{name}.ply"
+            save_ply(noisy, path)
+            info["meshes"].append({"name": name, "object": obj, "kind": kind, "level": level,
+                                   "params": {}, "path": f"distorted/{name}.ply",
+                                   "vertices": len(noisy.vertices), "faces": len(noisy.faces),
+                                   "sha256": sha256_file(path), "noop": False})
+    write_json(root / "dataset.json", info)
+    return root
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("study_dataset"))
+
+
+@pytest.fixture
+def db(tmp_path):
+    return tmp_path / "judgments.sqlite"
+
+
+@pytest.fixture
+def client(dataset, db):
+    return TestClient(create_app(dataset, db, admin_token=ADMIN))
+
+
+def bearer(token):
+    return {"Authorization": f"Bearer {token}"}
+
+
+def new_subject(client, **fields):
+    r = client.post("/api/subjects", json=fields)
+    assert r.status_code == 200, r.text
+    token = r.json()["token"]
+    r = client.post("/api/sessions", headers=bearer(token))
+    assert r.status_code == 200, r.text
+    return token, r.json()
+
+
+def level(name):
+    return int(name.rsplit("_", 1)[1])
+
+
+def judge(client, token, state, pick=min):
+    """Post the judgment for the shown pair; ``pick`` chooses by level (min: less distorted)."""
+    s = state["session"]
+    winner = pick(s["left"], s["right"], key=level)
+    return client.post("/api/judgments", headers=bearer(token), json={
+        "session": s["id"], "round": s["round"], "pair": [s["left"], s["right"]],
+        "winner": winner, "response_ms": 800})
+
+
+def n_judgments(db):
+    with sqlite3.connect(db) as con:
+        return con.execute("SELECT COUNT(*) FROM judgments").fetchone()[0]
+
+
+def test_full_session_of_84_judgments_then_the_next_object(client, db):
+    token, state = new_subject(client, age_band="25-34", gender="woman")
+    s = state["session"]
+    assert (s["object"], s["round"], s["judged"], s["total"]) == ("bunny", 1, 0, 84)
+    assert len(s["stimuli"]) == 28 and {s["left"], s["right"]} <= set(s["stimuli"])
+    seen = []
+    for k in range(84):
+        s = state["session"]
+        assert s["judged"] == k and s["round"] == k // 14 + 1
+        seen.append((s["round"], frozenset((s["left"], s["right"]))))
+        r = judge(client, token, state)
+        assert r.status_code == 200, r.text
+        state = r.json()
+    assert len(set(seen)) == 84  # no pair shown twice within a round
+    assert state["session"] is None and state["objects_done"] == 1
+    assert state["next_object"] == "cup"
+
+    store = JudgmentStore(db)
+    (session,) = store.sessions()
+    assert session["complete"] and session["n_judgments"] == 84 and session["render"] == "diffuse"
+    assert (session["age_band"], session["gender"]) == ("25-34", "woman")
+    points = store.points(session["id"])
+    assert sum(points.values()) == 84 and set(points.values()) <= set(range(7))
+    # the observer always preferred the lower level: on average level 1 must beat level 4
+    by_level = {lv: np.mean([p for m, p in points.items() if level(m) == lv]) for lv in (1, 4)}
+    assert by_level[1] > by_level[4]
+    # response times reached the store
+    assert {j["response_ms"] for j in store.judgments(session["id"])} == {800.0}
+
+    r = client.post("/api/sessions", headers=bearer(token))
+    assert r.json()["session"]["object"] == "cup"
+    assert r.json()["session"]["judged"] == 0
+
+
+def test_left_right_placement_is_mixed(client):
+    token, state = new_subject(client)
+    study = client.app.state.study
+    sid = state["session"]["id"]
+    t = study.store.tournament(sid)
+    shown = state["session"]["left"], state["session"]["right"]
+    assert shown == study.shown(sid, 1, t.pending()[0])
+    assert set(shown) == set(t.pending()[0])
+    swaps = [study.shown(sid, 1, p) != p for p in t.pairs()]
+    assert 0 < sum(swaps) < len(swaps)
+
+
+def test_resume_after_reload_and_server_restart(dataset, db, client):
+    token, state = new_subject(client)
+    for _ in range(20):
+        state = judge(client, token, state).json()
+    # a reload: a fresh app on the same database, same token from localStorage
+    again = TestClient(create_app(dataset, db, admin_token=ADMIN))
+    resumed = again.get("/api/state", headers=bearer(token)).json()
+    assert resumed["session"] == state["session"]
+    assert resumed["session"]["judged"] == 20 and resumed["session"]["round"] == 2
+    r = judge(again, token, resumed)
+    assert r.status_code == 200 and r.json()["session"]["judged"] == 21
+    # starting a session again while one is active resumes it rather than opening another
+    r = again.post("/api/sessions", headers=bearer(token))
+    assert r.json()["session"]["id"] == state["session"]["id"]
+    assert len(JudgmentStore(db).sessions()) == 1
+
+
+def post(client, token, body):
+    return client.post("/api/judgments", headers=bearer(token), json=body)
+
+
+def test_rejections_leave_the_database_unchanged(client, db):
+    token, state = new_subject(client)
+    other_token, other_state = new_subject(client)
+    s = state["session"]
+    t = client.app.state.study.store.tournament(s["id"])
+    current = t.pending()[0]
+    later = t.pending()[1]
+    outside = next(m for m in t.stimuli if m not in current)
+    good = {"session": s["id"], "round": 1, "pair": [s["left"], s["right"]], "winner": s["left"]}
+    cases = [
+        ("a pair of this round that is not the one shown", 409,
+         dict(good, pair=list(later), winner=later[0]), "not the current pair"),
+        ("a pair of two meshes never paired", 409,
+         dict(good, pair=[current[0], later[0]], winner=current[0]), "not a pair of round 1"),
+        ("winner not in the pair", 400, dict(good, winner=outside), "not in the pair"),
+        ("unknown mesh", 400, dict(good, winner="cup_nothing_9", pair=["cup_nothing_9", s["left"]]),
+         "unknown mesh"),
+        ("wrong round", 409, dict(good, round=2), "not the current round"),
+        ("another subject's session", 404, dict(good, session=other_state["session"]["id"]),
+         "not a session of this subject"),
+        ("a session that does not exist", 404, dict(good, session=999), "not a session"),
+    ]
+    for what, status, body, words in cases:
+        r = post(client, token, body)
+        assert r.status_code == status, (what, r.text)
+        assert words in r.json()["error"], (what, r.text)
+    assert n_judgments(db) == 0
+
+    assert post(client, token, good).status_code == 200
+    r = post(client, token, good)  # the same judgment again
+    assert r.status_code == 409 and "already judged" in r.json()["error"]
+    assert n_judgments(db) == 1
+
+    for headers in ({}, bearer("x" * 43), {"Authorization": "Basic abc"}, bearer("")):
+        r = client.post("/api/judgments", headers=headers, json=good)
+        assert r.status_code == 401 and r.json()["error"]
+        assert client.get("/api/state", headers=headers).status_code == 401
+    assert n_judgments(db) == 1
+
+
+def test_finished_session_accepts_nothing(client, db):
+    token, state = new_subject(client)
+    for _ in range(84):
+        last = state
+        state = judge(client, token, state).json()
+    r = judge(client, token, last)
+    assert r.status_code == 409 and "complete" in r.json()["error"]
+    assert n_judgments(db) == 84
+
+
+@pytest.mark.parametrize("body, content_type", [
+    (b"{not json", "application/json"),
+    (b"", "application/json"),
+    (b"[1, 2, 3]", "application/json"),
+    (b'"a string"', "application/json"),
+    (b"null", "application/json"),
+    (b'{"session": 1}', "application/json"),                                     # missing fields
+    (b'{"session": "one", "round": 1, "pair": ["a", "b"], "winner": "a"}', "application/json"),
+    (b'{"session": 1, "round": 1, "pair": "ab", "winner": "a"}', "application/json"),
+    (b'{"session": 1, "round": 1, "pair": ["a", "b", "c"], "winner": "a"}', "application/json"),
+    (b'{"session": 1, "round": 1, "pair": [1, 2], "winner": 3}', "application/json"),
+    (b'{"session": 99999999999999999999999999, "round": 1, "pair": ["a", "b"], "winner": "a"}',
+     "application/json"),                                                        # huge integer
+    (b'{"session": 1, "round": 1e308, "pair": ["a", "b"], "winner": "a"}', "application/json"),
+    (b'{"session": 1, "round": 1, "pair": ["a", "b"], "winner": "a", "response_ms": -5}',
+     "application/json"),
+    (b'{"session": 1, "round": 1, "pair": ["a", "b"], "winner": "a", "response_ms": 1e400}',
+     "application/json"),
+    (b'{"session": 1, "round": 1, "pair": ["a", "b"], "winner": "a", "extra": 1}',
+     "application/json"),
+    (json.dumps({"session": 1, "round": 1, "pair": ["a" * 5000, "b"], "winner": "a"}).encode(),
+     "application/json"),                                                        # long name
+    (b"session=1&round=1", "application/x-www-form-urlencoded"),
+])
+def test_malformed_judgments_get_4xx_with_a_message(client, db, body, content_type):
+    token, _ = new_subject(client)
+    r = client.post("/api/judgments", content=body,
+                    headers={**bearer(token), "Content-Type": content_type})
+    assert 400 <= r.status_code < 500, r.text
+    assert isinstance(r.json()["error"], str) and r.json()["error"]
+    assert n_judgments(db) == 0
+
+
+def test_malformed_subjects_and_oversized_bodies(client, db):
+    for body in ({"gender": "robot"}, {"age_band": 17}, {"name": "x"}):
+        r = client.post("/api/subjects", json=body)
+        assert r.status_code == 422 and r.json()["error"]
+    r = client.post("/api/subjects", content=b"{" + b" " * 20000 + b"}",
+                    headers={"Content-Type": "application/json"})
+    assert r.status_code == 413 and "larger than" in r.json()["error"]
+    assert JudgmentStore(db).subjects() == []
+
+
+@pytest.mark.parametrize("url", [
+    "/api/mesh/..%2F..%2Fetc%2Fpasswd",
+    "/api/mesh/../../etc/passwd",
+    "/api/mesh/%2Fetc%2Fpasswd",
+    "/api/mesh/..%2Fdataset.json",
+    "/api/mesh/cup_impulse_9",
+    "/api/mesh/reference%2Fcup",
+    "/api/reference/..%2Freference%2Fcup",
+    "/api/reference/cup.ply",
+    "/api/reference/cup_impulse_1",
+    "/static/..%2F..%2Fapp.py",
+    "/static/../app.py",
+])
+def test_mesh_urls_cannot_escape_the_dataset(client, url):
+    r = client.get(url)
+    assert r.status_code == 404, (url, r.status_code, r.content[:80])
+    assert b"root:" not in r.content and b"shape-grading-dataset" not in r.content
+
+
+def test_mesh_buffers_are_framed_by_the_reference_and_cached(client, dataset):
+    ds = Dataset(dataset)
+    centre, scale = meshbuf.framing(ds.reference("bunny"))
+    for url, path in (("/api/reference/bunny", ds.reference_path("bunny")),
+                      ("/api/mesh/bunny_whiteNoise_3", dataset / "distorted/bunny_whiteNoise_3.ply")):
+        r = client.get(url)
+        assert r.status_code == 200 and r.headers["content-type"] == "application/octet-stream"
+        positions, faces, c, s = meshbuf.decode(r.content)
+        mesh = load_mesh(path)
+        np.testing.assert_allclose(positions, (mesh.vertices - centre) / scale, atol=1e-6)
+        np.testing.assert_array_equal(faces, mesh.faces)
+        np.testing.assert_allclose(c, centre, rtol=1e-6)
+        assert s == pytest.approx(scale, rel=1e-6)
+        assert faces.dtype == np.dtype("<u2") and len(r.content) % 4 == 0
+        etag = r.headers["etag"]
+        again = client.get(url, headers={"If-None-Match": etag})
+        assert again.status_code == 304 and again.content == b""
+    # the reference fits the unit sphere exactly; a different mesh has a different tag
+    ref = meshbuf.decode(client.get("/api/reference/bunny").content)[0]
+    assert np.linalg.norm(ref, axis=1).max() == pytest.approx(1.0, abs=1e-6)
+    assert client.get("/api/mesh/bunny_whiteNoise_2").headers["etag"] != etag
+
+
+def test_meshbuf_uses_uint32_indices_for_large_meshes():
+    mesh = trimesh.creation.icosphere(subdivisions=7)  # 163842 vertices
+    data = meshbuf.encode(mesh, *meshbuf.framing(mesh))
+    positions, faces, _, _ = meshbuf.decode(data)
+    assert faces.dtype == np.dtype("<u4") and len(positions) == len(mesh.vertices) > 65536
+    np.testing.assert_array_equal(faces, mesh.faces)
+    with pytest.raises(ValueError):
+        meshbuf.decode(data[:-4])
+
+
+def test_admin_export_needs_the_token(client, db):
+    token, state = new_subject(client, gender="man")
+    for _ in range(84):
+        state = judge(client, token, state).json()
+    for headers in ({}, bearer("wrong"), {"Authorization": ADMIN}):
+        for url in ("/api/admin/export", "/api/admin/sessions"):
+            r = client.get(url, headers=headers)
+            assert r.status_code == 401 and r.json()["error"]
+    r = client.get("/api/admin/export", headers=bearer(ADMIN))
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    archive = zipfile.ZipFile(io.BytesIO(r.content))
+    (name,) = [n for n in archive.namelist() if n.startswith("subjects/")]
+    assert name.startswith("subjects/bunny_Diff_subject1_") and name.endswith("_man_f28_s84_T.json")
+    points = json.loads(archive.read(name))
+    store = JudgmentStore(db)
+    session = store.sessions()[0]
+    assert points == {m.removeprefix("bunny_"): p for m, p in store.points(session["id"]).items()}
+    listing = client.get("/api/admin/sessions", headers=bearer(ADMIN)).json()["sessions"]
+    assert [(x["object"], x["n_judgments"]) for x in listing] == [("bunny", 84)]
+
+
+def test_concurrent_subjects_on_one_database(dataset, db):
+    app = create_app(dataset, db, render="specular", admin_token=ADMIN)
+    results, errors = {}, []
+
+    def subject(k):
+        try:
+            c = TestClient(app)
+            token, state = new_subject(c)
+            pick = min if k % 2 else max
+            for _ in range(84):
+                r = judge(c, token, state, pick)
+                assert r.status_code == 200, r.text
+                state = r.json()
+            results[k] = state
+        except Exception as exc:  # reported below, in the main thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=subject, args=(k,)) for k in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not errors, errors
+    store = JudgmentStore(db)
+    sessions = store.sessions()
+    assert len(sessions) == 4 and all(s["complete"] and s["n_judgments"] == 84 for s in sessions)
+    assert {s["render"] for s in sessions} == {"specular"}
+    # subjects alternate objects (rotation by subject id), and each kept its own preference
+    assert sorted(s["object"] for s in sessions) == ["bunny", "bunny", "cup", "cup"]
+    for s in sessions:
+        pts = store.points(s["id"])
+        mean = {lv: np.mean([p for m, p in pts.items() if level(m) == lv]) for lv in (1, 4)}
+        assert sum(pts.values()) == 84 and mean[1] != mean[4]
+    assert n_judgments(db) == 4 * 84
+
+
+def test_objects_and_render_are_checked(dataset, db):
+    app = create_app(dataset, db, objects=["bunny"], render="mid")
+    c = TestClient(app)
+    assert c.get("/api/config").json()["objects"] == ["bunny"]
+    token, state = new_subject(c)
+    assert state["session"]["object"] == "bunny" and state["render"] == "mid"
+    for bad in ({"objects": ["teapot"]}, {"render": "glossy"}):
+        with pytest.raises(ShapeGradingError, match="teapot|render"):
+            create_app(dataset, db, **bad)
+
+
+def test_page_and_static_files_are_served(client):
+    page = client.get("/")
+    assert page.status_code == 200 and "view-reference" in page.text
+    for name in ("study.js", "viewer.js", "study.css"):
+        r = client.get(f"/static/{name}")
+        assert r.status_code == 200 and len(r.content) > 500
+    assert "cdn" not in page.text.lower() and "https://" not in page.text
+
+
+def test_cli_rejects_unknown_objects(dataset, db, capsys):
+    from shape_grading.cli import main as cli_main
+
+    code = cli_main(["study", "serve", "--dataset", str(dataset), "--db", str(db),
+                     "--objects", "cup,teapot"])
+    assert code == 2
+    assert "unknown object 'teapot'" in capsys.readouterr().err
