@@ -3,7 +3,9 @@
 Durability and concurrency:
 
 - WAL journal, ``synchronous=FULL`` (each commit is on disk before ``record`` returns) and a
-  30 s busy timeout, so several threads and processes may write to one file.
+  30 s busy timeout, so several threads and processes may write to one file. ``durable=False``
+  selects ``synchronous=NORMAL``: a killed process still loses nothing committed, only a power
+  cut or OS crash may lose the last commits (meant for regenerable data: simulated observers).
 - Every judgment is its own transaction: ``BEGIN IMMEDIATE`` (takes the write lock), re-read the
   session and its judgments, replay the tournament, validate the choice, insert, commit. A crash
   loses at most the judgment in flight; an invalid choice leaves the database unchanged.
@@ -120,8 +122,9 @@ def _statements(script: str) -> list[str]:
 class JudgmentStore:
     """One SQLite judgment file; safe to share between threads and processes."""
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, *, durable: bool = True):
         self.path = Path(path)
+        self._synchronous = "FULL" if durable else "NORMAL"
         if self.path.exists() and not self.path.is_file():
             raise StoreError(f"{self.path}: not a file")
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -137,7 +140,7 @@ class JudgmentStore:
                 con.row_factory = sqlite3.Row
                 con.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
                 con.execute("PRAGMA journal_mode = WAL")
-                con.execute("PRAGMA synchronous = FULL")
+                con.execute(f"PRAGMA synchronous = {self._synchronous}")
                 con.execute("PRAGMA foreign_keys = ON")
             except sqlite3.DatabaseError as exc:
                 raise StoreError(f"{self.path}: not a usable SQLite database ({exc})") from None

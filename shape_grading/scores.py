@@ -1,0 +1,314 @@
+"""Human scores from the judgment database (SPEC §6): screening, mean points, Bradley–Terry.
+
+- Only complete sessions count (all rounds judged, or imported with final points); imported
+  sessions flagged ``F`` by their source are left out as *rejected at source*.
+- Screening: a session's *error* is the mean over meshes of the squared difference between its
+  points and the mean points of the OTHER counted sessions on the same object. A session whose
+  error exceeds the threshold is rejected. ``max_error`` fixes the threshold; by default it is
+  derived per session from random answering: the ``AUTO_QUANTILE`` (1 %) quantile of the error
+  that ``RANDOM_SESSIONS`` simulated sessions with coin-flip choices would have against the same
+  consensus. So a subject answering at random passes with probability about 1 %, while a
+  subject who is merely noisy but informative lies far below the random errors. An object with a
+  single session cannot be screened: that session is kept and marked unscreened.
+- ``miu``: mean points over the accepted sessions; ``std``: their sample standard deviation
+  (ddof = 1, NaN for one session); ``n_sessions``: their number.
+- ``bt``: Bradley–Terry log-strength (mean 0 per object) fitted by ``choix.ilsr_pairwise_dense`` with
+  L2 regularization ``BT_ALPHA`` on the raw pairwise choices of the accepted played sessions;
+  ``bt_ci_low``/``bt_ci_high``: 95 % percentile bootstrap interval, resampling sessions with
+  replacement (seeded). NaN where there are no pairwise choices (imported sessions only) or, for
+  the interval, fewer than two played sessions.
+- ``observers``: ``"simulated observers"`` when any counted session of the object comes from a
+  simulated subject, else ``"human"``; the sidecar ``human_scores.json`` says the same for the
+  whole table and records counts, the screening rule and the model.
+"""
+from __future__ import annotations
+
+import importlib.metadata
+import math
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .errors import ShapeGradingError
+from .fileio import write_json, write_text
+from .store import JudgmentStore
+from .tournament import SwissTournament
+
+AUTO_QUANTILE = 0.01
+RANDOM_SESSIONS = 1000
+BT_ALPHA = 0.01
+BOOTSTRAP = 200
+COLUMNS = ["object", "kind", "level", "miu", "std", "n_sessions", "observers",
+           "bt", "bt_ci_low", "bt_ci_high"]
+SIDECAR_FORMAT = "shape-grading-human-scores/1"
+
+
+def split_mesh_name(obj: str, mesh: str) -> tuple[str, int]:
+    """``{object}_{kind}_{level}`` → (kind, level); anything else → ShapeGradingError."""
+    rest = mesh[len(obj) + 1:] if mesh.startswith(obj + "_") else ""
+    kind, _, level = rest.rpartition("_")
+    if not kind or not level.isdigit():
+        raise ShapeGradingError(f"mesh {mesh!r} of object {obj!r} is not named "
+                                f"{obj}_{{kind}}_{{level}}")
+    return kind, int(level)
+
+
+def _object_seed(seed: int, obj: str) -> list[int]:
+    return [seed, zlib.crc32(obj.encode())]
+
+
+# ---- screening --------------------------------------------------------------------------
+def screening_errors(points: np.ndarray) -> np.ndarray:
+    """Per session (row): mean squared difference to the mean of the other rows (NaN if alone)."""
+    n = len(points)
+    if n < 2:
+        return np.full(n, np.nan)
+    others = (points.sum(axis=0, keepdims=True) - points) / (n - 1)
+    return ((points - others) ** 2).mean(axis=1)
+
+
+def random_sessions(n_meshes: int, rounds: int, reps: int, seed: int) -> np.ndarray:
+    """Points (reps × n_meshes) of tournaments whose every choice is a fair coin flip."""
+    rng = np.random.default_rng([seed, n_meshes, rounds])
+    names = [str(i) for i in range(n_meshes)]
+    out = np.empty((reps, n_meshes))
+    for r in range(reps):
+        t = SwissTournament(names, rounds=rounds, seed=int(rng.integers(2**63)))
+        while not t.complete:
+            for a, b in t.pending():
+                t.record((a, b), (a, b)[rng.integers(2)])
+        out[r] = [t.points[m] for m in names]
+    return out
+
+
+def auto_thresholds(points: np.ndarray, null: np.ndarray, quantile: float = AUTO_QUANTILE) -> np.ndarray:
+    """Per session: the ``quantile`` of random sessions' errors against its leave-one-out consensus."""
+    n = len(points)
+    if n < 2:
+        return np.full(n, np.nan)
+    others = (points.sum(axis=0, keepdims=True) - points) / (n - 1)          # n × m
+    errors = ((null[None, :, :] - others[:, None, :]) ** 2).mean(axis=2)     # n × reps
+    return np.quantile(errors, quantile, axis=1)
+
+
+# ---- Bradley–Terry ----------------------------------------------------------------------
+def bradley_terry(wins: np.ndarray, initial=None) -> np.ndarray:
+    """Log-strengths (mean 0) from a win-count matrix (``wins[i, j]`` = times i beat j)."""
+    import choix
+
+    params = choix.ilsr_pairwise_dense(wins, alpha=BT_ALPHA, initial_params=initial)
+    return params - params.mean()
+
+
+def bt_with_bootstrap(per_session: np.ndarray, reps: int, rng: np.random.Generator
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Estimate and 95 % percentile interval from per-session win matrices (sessions × m × m),
+    resampling sessions with replacement."""
+    n_sessions, n_items = per_session.shape[:2]
+    nan = np.full(n_items, np.nan)
+    if n_sessions == 0:
+        return nan, nan, nan
+    estimate = bradley_terry(per_session.sum(axis=0))
+    if reps <= 0 or n_sessions < 2:
+        return estimate, nan, nan
+    draws = np.empty((reps, n_items))
+    for r in range(reps):
+        counts = np.bincount(rng.integers(n_sessions, size=n_sessions), minlength=n_sessions)
+        draws[r] = bradley_terry(np.tensordot(counts, per_session, axes=1), estimate)
+    low, high = np.percentile(draws, [2.5, 97.5], axis=0)
+    return estimate, low, high
+
+
+# ---- aggregation ------------------------------------------------------------------------
+@dataclass
+class Scores:
+    table: pd.DataFrame                      # COLUMNS
+    sidecar: dict                            # human_scores.json
+    verdicts: dict[int, tuple[bool, float]] = field(default_factory=dict)  # session → (accepted, error)
+
+
+def _dataset_meshes(dataset_dir) -> tuple[list[str], dict[str, set[str]]]:
+    from .dataset import Dataset
+
+    ds = Dataset(dataset_dir)
+    return ds.objects, {o: {m.name for m in ds.meshes_of(o)} for o in ds.objects}
+
+
+def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | None = None,
+                   bootstrap: int = BOOTSTRAP, seed: int = 0) -> Scores:
+    """Screen the store's complete sessions and aggregate them into per-mesh scores."""
+    if max_error is not None and not (math.isfinite(max_error) and max_error >= 0):
+        raise ShapeGradingError(f"--max-error must be a non-negative number, got {max_error}")
+    sessions = store.sessions()
+    if dataset_dir is not None:
+        object_order, known = _dataset_meshes(dataset_dir)
+        for s in sessions:
+            if s["object"] not in known:
+                raise ShapeGradingError(f"session {s['id']}: object {s['object']!r} is not in "
+                                        f"dataset {dataset_dir}")
+            unknown = [m for m in s["stimuli"] if m not in known[s["object"]]]
+            if unknown:
+                raise ShapeGradingError(f"session {s['id']}: mesh {unknown[0]!r} is not in "
+                                        f"dataset {dataset_dir}")
+    else:
+        object_order = sorted({s["object"] for s in sessions})
+
+    status = {s["id"]: "incomplete" for s in sessions if not s["complete"]}
+    status.update({s["id"]: "rejected at source" for s in sessions
+                   if s["complete"] and s["imported"] and s["accepted"] == 0})
+    pool = [s for s in sessions if s["id"] not in status]
+    if not pool:
+        raise ShapeGradingError(f"{store.path}: no complete sessions to score "
+                                f"({len(sessions)} sessions in total)")
+    nulls: dict[tuple[int, int], np.ndarray] = {}
+    rows, per_session, objects_info, verdicts = [], [], {}, {}
+    for obj in [o for o in object_order if any(s["object"] == o for s in pool)]:
+        group = [s for s in pool if s["object"] == obj]
+        meshes = sorted(group[0]["stimuli"], key=lambda m: split_mesh_name(obj, m))
+        for s in group:
+            if sorted(s["stimuli"]) != sorted(meshes):
+                raise ShapeGradingError(f"object {obj!r}: session {s['id']} grades other meshes "
+                                        f"than session {group[0]['id']}")
+        if len({s["rounds"] for s in group}) > 1:
+            raise ShapeGradingError(f"object {obj!r}: sessions with different numbers of rounds")
+        stored = [store.points(s["id"]) for s in group]
+        points = np.array([[p[m] for m in meshes] for p in stored], float)
+        errors = screening_errors(points)
+        if max_error is not None:
+            thresholds = np.full(len(group), float(max_error))
+        else:
+            key = (len(meshes), group[0]["rounds"])
+            if key not in nulls and len(group) > 1:
+                nulls[key] = random_sessions(*key, RANDOM_SESSIONS, seed)
+            thresholds = auto_thresholds(points, nulls.get(key))
+        accepted = ~(errors > thresholds)  # NaN error (lone session) → accepted, unscreened
+        for s, e, th, ok in zip(group, errors, thresholds, accepted):
+            verdicts[s["id"]] = (bool(ok), float(e))
+            status[s["id"]] = ("accepted" if ok else "rejected") if math.isfinite(e) else "unscreened"
+            per_session.append({"id": s["id"], "subject_id": s["subject_id"], "object": obj,
+                                "simulated": s["simulated"], "imported": s["imported"],
+                                "error": _finite(e), "threshold": _finite(th)})
+        kept = [s for s, ok in zip(group, accepted) if ok]
+        kept_points = points[accepted]
+        observers = "simulated observers" if any(s["simulated"] for s in kept) else "human"
+        index = {m: i for i, m in enumerate(meshes)}
+        played = [s for s in kept if not s["imported"]]
+        wins = np.zeros((len(played), len(meshes), len(meshes)))
+        for n, s in enumerate(played):
+            for j in store.judgments(s["id"]):
+                loser = j["mesh_b"] if j["winner"] == j["mesh_a"] else j["mesh_a"]
+                wins[n, index[j["winner"]], index[loser]] += 1
+        bt, low, high = bt_with_bootstrap(wins, bootstrap,
+                                          np.random.default_rng(_object_seed(seed, obj)))
+        std = kept_points.std(axis=0, ddof=1) if len(kept) > 1 else np.full(len(meshes), np.nan)
+        for i, m in enumerate(meshes):
+            kind, level = split_mesh_name(obj, m)
+            rows.append((obj, kind, level, kept_points[:, i].mean(), std[i], len(kept), observers,
+                         bt[i], low[i], high[i]))
+        objects_info[obj] = {"observers": observers, "sessions_accepted": len(kept),
+                             "sessions_rejected": int((~accepted).sum()),
+                             "sessions_with_choices": len(played)}
+    table = pd.DataFrame(rows, columns=COLUMNS)
+    return Scores(table, _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions,
+                                  status, per_session, objects_info), verdicts)
+
+
+def _finite(x) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions, status, per_session,
+             objects_info) -> dict:
+    by_id = {s["id"]: s for s in sessions}
+    counted = [by_id[i] for i, st in status.items() if st in ("accepted", "unscreened")]
+    for entry in per_session:
+        entry["status"] = status[entry["id"]]
+    simulated = any(s["simulated"] for s in counted)
+    count = {st: sum(1 for v in status.values() if v == st) for st in
+             ("accepted", "unscreened", "rejected", "rejected at source", "incomplete")}
+    return {
+        "format": SIDECAR_FORMAT,
+        "observers": "simulated observers" if simulated else "human",
+        "n_subjects": len({s["subject_id"] for s in counted}),
+        "n_subjects_simulated": len({s["subject_id"] for s in counted if s["simulated"]}),
+        "n_sessions": {"total": len(sessions), "counted": len(counted),
+                       "complete": len(sessions) - count["incomplete"], **count},
+        "screening": {
+            "error": "mean over meshes of (session points - mean points of the other sessions)^2",
+            "threshold": max_error if max_error is not None else "auto",
+            "auto_rule": None if max_error is not None else
+            f"{AUTO_QUANTILE} quantile of the errors of {RANDOM_SESSIONS} random-answer sessions "
+            "against the same consensus",
+            "seed": seed},
+        "model": {"name": "bradley-terry", "fit": "choix.ilsr_pairwise_dense", "alpha": BT_ALPHA,
+                  "choix": importlib.metadata.version("choix"),
+                  "scale": "log-strength, mean 0 per object",
+                  "bootstrap": {"replicates": bootstrap, "unit": "session",
+                                "interval": "95% percentile", "seed": seed}},
+        "objects": objects_info,
+        "sessions": per_session,
+        "database": str(store.path),
+        "dataset": None if dataset_dir is None else str(dataset_dir),
+    }
+
+
+def write_scores(result: Scores, out_dir) -> list[Path]:
+    """``human_scores.csv``, ``user_study_stats.json`` and ``human_scores.json`` in ``out_dir``."""
+    from .published import write_user_study_stats
+
+    out_dir = Path(out_dir)
+    paths = [out_dir / "human_scores.csv", out_dir / "user_study_stats.json",
+             out_dir / "human_scores.json"]
+    write_text(paths[0], result.table.to_csv(index=False, float_format="%.10g"))
+    write_user_study_stats(paths[1], result.table)
+    write_json(paths[2], result.sidecar)
+    return paths
+
+
+def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed=0,
+           import_subjects=None, export_subjects=None) -> Scores:
+    """The ``scores`` command as a function; ``out`` defaults to ``{db folder}/human``."""
+    from . import published
+
+    store = JudgmentStore(db)
+    if import_subjects is not None:
+        published.import_subjects(store, import_subjects)
+    result = compute_scores(store, dataset, max_error, bootstrap, seed)
+    write_scores(result, Path(db).parent / "human" if out is None else out)
+    if export_subjects is not None:
+        published.export_subjects(store, export_subjects, result.verdicts)
+    return result
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--db", required=True, help="judgment database (SQLite file)")
+    parser.add_argument("--out", help="output folder (default: human/ beside the database)")
+    parser.add_argument("--dataset", help="dataset folder: check every stored mesh name exists in it "
+                        "and order objects as it does")
+    parser.add_argument("--max-error", type=float, default=None,
+                        help="screening threshold on a session's mean squared difference to the "
+                        "other sessions (points²); default: derived from random answering "
+                        f"(a random answerer passes with probability ≈ {AUTO_QUANTILE:g})")
+    parser.add_argument("--bootstrap", type=int, default=BOOTSTRAP,
+                        help=f"bootstrap replicates for the Bradley–Terry intervals (default "
+                        f"{BOOTSTRAP}; 0 = none)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random-answer null and bootstrap")
+    parser.add_argument("--import-subjects", metavar="DIR",
+                        help="first import the published per-subject JSON files of DIR into --db")
+    parser.add_argument("--export-subjects", metavar="DIR",
+                        help="also write one published per-subject JSON file per complete session")
+
+
+def main(args) -> int:
+    result = scores(args.db, args.out, args.dataset, args.max_error, args.bootstrap, args.seed,
+                    args.import_subjects, args.export_subjects)
+    n = result.sidecar["n_sessions"]
+    out = args.out or str(Path(args.db).parent / "human")
+    print(f"{result.sidecar['observers']}: {len(result.sidecar['objects'])} objects, "
+          f"{n['counted']} of {n['complete']} complete sessions counted "
+          f"({n['rejected']} rejected by screening, {n['rejected at source']} at source, "
+          f"{n['incomplete']} incomplete) -> {out}/human_scores.csv")
+    return 0

@@ -1,0 +1,176 @@
+"""Simulated observers: play real tournament sessions through the judgment store.
+
+Each simulated subject grades every object of the dataset in one session, through the same
+calls a person's browser makes (``JudgmentStore.start_session`` / ``tournament`` / ``record``).
+In a pair it picks the mesh with the larger *latent quality + Gaussian noise*:
+
+- ``oracle="levels"``: quality = −level (a milder distortion is better);
+- ``oracle=METRIC``: quality = the metric's goodness from a ``measure`` table (−value for
+  lower-is-better metrics, else value).
+
+The quality is standardized per object (z-score over its meshes), so ``noise`` is in units of
+the latent spread: each mesh of a pair gets an independent N(0, noise²) draw per comparison.
+Exact ties are broken by a fair coin. Subjects are stored with ``simulated=1`` and the label
+``sim:{oracle}:noise={noise}:seed={seed}:{i}``; running again with the same settings reuses
+those subjects, skips their complete sessions and finishes interrupted ones, and every choice
+draws from its own stream (seed, subject, object, judgment number), so an interrupted run
+resumed gives the same database content as an uninterrupted one (except timestamps).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from .dataset import Dataset
+from .errors import ShapeGradingError
+from .store import JudgmentStore
+
+
+def _lower_is_better(metric: str, table_path: Path) -> bool:
+    """From ``measure.json`` beside the table, else from the metrics registry."""
+    meta_path = table_path.parent / "measure.json"
+    if meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ShapeGradingError(f"{meta_path}: not valid JSON ({exc})") from None
+        entry = meta.get("metrics") if isinstance(meta, dict) else None
+        if isinstance(entry, dict) and isinstance(entry.get(metric), dict) \
+                and "lower_is_better" in entry[metric]:
+            return bool(entry[metric]["lower_is_better"])
+        flags = meta.get("lower_is_better") if isinstance(meta, dict) else None
+        if isinstance(flags, dict) and metric in flags:
+            return bool(flags[metric])
+    try:
+        import metrics
+        return bool(metrics.get(metric).lower_is_better)
+    except (ImportError, KeyError, ValueError) as exc:
+        raise ShapeGradingError(f"{table_path}: cannot tell whether {metric!r} is lower-is-better "
+                                f"(not in {meta_path.name} nor the metrics registry: {exc})") from None
+
+
+def _read_table(path: Path) -> pd.DataFrame:
+    if not path.is_file():
+        raise ShapeGradingError(f"{path}: no measure table (run 'shape-grading measure' first)")
+    try:
+        table = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+    except Exception as exc:  # pandas raises many types for unreadable files
+        raise ShapeGradingError(f"{path}: unreadable measure table ({exc})") from None
+    missing = {"object", "kind", "level", "metric", "value"} - set(table.columns)
+    if missing:
+        raise ShapeGradingError(f"{path}: measure table lacks columns {', '.join(sorted(missing))}")
+    return table
+
+
+def latent_quality(dataset: Dataset, oracle: str = "levels", measure=None) -> dict[str, dict[str, float]]:
+    """Per object, mesh name → standardized quality (mean 0, population std 1)."""
+    if oracle != "levels":
+        measure = Path(measure) if measure else dataset.root / "measure" / "metrics.csv"
+        table = _read_table(measure)
+        table = table[table["metric"] == oracle]
+        if table.empty:
+            raise ShapeGradingError(f"{measure}: no values of metric {oracle!r}")
+        sign = -1.0 if _lower_is_better(oracle, measure) else 1.0
+        values = {(r.object, r.kind, int(r.level)): r.value for r in table.itertuples(index=False)}
+    out = {}
+    for obj in dataset.objects:
+        meshes = dataset.meshes_of(obj)
+        if not meshes:
+            raise ShapeGradingError(f"{dataset.root}: object {obj!r} has no distorted meshes")
+        if oracle == "levels":
+            good = np.array([-m.level for m in meshes], float)
+        else:
+            good = []
+            for m in meshes:
+                v = values.get((m.object, m.kind, m.level), math.nan)
+                if not math.isfinite(v):
+                    raise ShapeGradingError(f"{measure}: no finite {oracle} value for {m.name}")
+                good.append(sign * v)
+            good = np.array(good)
+        spread = good.std()
+        if not spread > 0:
+            raise ShapeGradingError(f"oracle {oracle!r} is constant on object {obj!r}: "
+                                    "it cannot order the meshes")
+        out[obj] = dict(zip((m.name for m in meshes), (good - good.mean()) / spread))
+    return out
+
+
+def subject_label(oracle: str, noise: float, seed: int, index: int) -> str:
+    return f"sim:{oracle}:noise={noise:g}:seed={seed}:{index}"
+
+
+def simulate(dataset_dir, db_path, subjects: int, oracle: str = "levels", noise: float = 0.5,
+             seed: int = 0, measure=None) -> dict:
+    """Play ``subjects`` simulated subjects × every object into ``db_path``.
+
+    Returns counts: subjects, sessions (played to completion by this call), judgments.
+    """
+    if subjects < 1:
+        raise ShapeGradingError(f"--subjects must be at least 1, got {subjects}")
+    if not (math.isfinite(noise) and noise >= 0):
+        raise ShapeGradingError(f"--noise must be a non-negative number, got {noise}")
+    dataset = Dataset(dataset_dir)
+    quality = latent_quality(dataset, oracle, measure)
+    store = JudgmentStore(db_path, durable=False)  # regenerable data: no fsync per choice
+    existing = {s["label"]: s["id"] for s in store.subjects() if s["simulated"]}
+    sessions = {}
+    for s in store.sessions():
+        sessions.setdefault((s["subject_id"], s["object"]), []).append(s)
+    played = judged = 0
+    work = [(i, k, obj) for i in range(subjects) for k, obj in enumerate(dataset.objects)]
+    for i, k, obj in tqdm(work, desc="simulated sessions", unit="session", leave=False):
+        label = subject_label(oracle, noise, seed, i)
+        if label not in existing:
+            existing[label] = store.add_subject(label=label, simulated=True)
+        subject = existing[label]
+        mine = sessions.get((subject, obj), [])
+        if any(s["complete"] for s in mine):
+            continue
+        active = [s for s in mine if not s["complete"]]
+        if active:
+            sid = active[0]["id"]
+        else:
+            session_seed = int(np.random.default_rng([seed, i, k]).integers(2**31))
+            sid = store.start_session(subject, obj, [m.name for m in dataset.meshes_of(obj)],
+                                      seed=session_seed)
+        q = quality[obj]
+        t = store.tournament(sid)
+        while not t.complete:
+            a, b = t.pending()[0]
+            rng = np.random.default_rng([seed, i, k, len(t.history)])
+            qa, qb = q[a] + noise * rng.standard_normal(), q[b] + noise * rng.standard_normal()
+            winner = a if qa > qb else b if qb > qa else (a, b)[rng.integers(2)]
+            t = store.record(sid, (a, b), winner)
+            judged += 1
+        played += 1
+    return {"subjects": subjects, "sessions": played, "judgments": judged}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--dataset", required=True, help="dataset folder (its objects and meshes)")
+    parser.add_argument("--db", required=True, help="judgment database (SQLite file; created if absent)")
+    parser.add_argument("--subjects", type=int, required=True,
+                        help="number of simulated subjects; each grades every object once")
+    parser.add_argument("--oracle", default="levels",
+                        help="latent quality: 'levels' (= -distortion level) or a metric name whose "
+                        "goodness is read from the --measure table (default: levels)")
+    parser.add_argument("--noise", type=float, default=0.5,
+                        help="standard deviation of the Gaussian noise added to each mesh's quality "
+                        "per comparison, in units of the latent spread (quality is z-scored per "
+                        "object); 0 = noiseless (default 0.5)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--measure", help="metrics table (CSV or Parquet) for a metric oracle "
+                        "(default: DATASET/measure/metrics.csv)")
+
+
+def main(args) -> int:
+    done = simulate(args.dataset, args.db, args.subjects, args.oracle, args.noise, args.seed,
+                    args.measure)
+    print(f"simulated observers: {done['subjects']} subjects, {done['sessions']} sessions played "
+          f"({done['judgments']} judgments) -> {args.db}")
+    return 0
