@@ -6,7 +6,10 @@ A mesh's solid on a grid is *surface voxels plus filled interior*:
   per grid column along +z and counting the triangles it crosses above each centre. A mesh with
   consistently oriented faces uses the non-zero winding rule (the signed crossing count, so
   overlapping or self-intersecting parts stay solid); a mesh whose orientation is inconsistent
-  uses the even-odd rule (crossing count parity). Rays pass 1e-6 cells off the column centres
+  uses the even-odd rule (crossing count parity). A centre counts as inside only when the
+  crossings above it *and* those below it both say so; for a closed mesh the two always agree,
+  and for an open one (holes, sheets) a column through a hole stays empty instead of filling
+  the half-space beyond the surface. Rays pass 1e-6 cells off the column centres
   (irrational offsets) so they do not run exactly through the edges of axis-aligned meshes.
 - **Surface**: every voxel holding a point of a barycentric lattice on each triangle with spacing
   at most half a cell (so thin sheets and parts thinner than a voxel are kept).
@@ -118,7 +121,11 @@ def interior_voxels(mesh: trimesh.Trimesh, grid: Grid) -> np.ndarray:
     acc = np.zeros((r * r, r + 1), dtype=np.int64)
     np.add.at(acc, (column, m), weight)
     above = np.cumsum(acc[:, ::-1], axis=1)[:, ::-1][:, 1:]  # sum over m > k, for k = 0..R-1
-    inside = above != 0 if mesh.is_winding_consistent else (above % 2) == 1
+    below = acc.sum(axis=1, keepdims=True) - above
+    if mesh.is_winding_consistent:
+        inside = (above != 0) & (below != 0)
+    else:
+        inside = (above % 2 == 1) & (below % 2 == 1)
     return inside.reshape(r, r, r)
 
 
