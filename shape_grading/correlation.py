@@ -1,0 +1,410 @@
+"""Agreement between metrics and human scores (SPEC §7), with bootstrap intervals.
+
+Conventions
+- A metric's *goodness* is −value for lower-is-better metrics and value otherwise, so every
+  correlation is signed: +1 means the metric orders meshes exactly as people do.
+- Per object, over its meshes: PLCC (Pearson), SROCC (Spearman, average ranks for ties), KROCC
+  (Kendall tau-b), and ``plcc_logistic``: PLCC after the VQEG 5-parameter logistic mapping of the
+  goodness to the human score (constrained non-decreasing, so the sign is respected).
+- A correlation is undefined (n/a, NaN) when either input is constant or fewer than
+  ``MIN_MESHES`` meshes have both a value and a score; the logistic criterion is also n/a when its
+  fit fails. In the ``average`` over objects an n/a counts as 0 (as the authors do) and
+  ``n_na`` says how many there were. A metric whose values are all "unavailable: …" is reported
+  as unavailable (value NaN, the reason in ``note``), its average too.
+- Meshes missing a value (error) or a human score are left out of that correlation and counted
+  in ``n_missing``; nothing is dropped silently.
+- Bootstrap (beyond the paper): meshes are resampled with replacement within each object, the
+  same resamples for every metric (seeded by seed, object name and mesh count); the 95 % interval
+  is the 2.5/97.5 percentile. The average's resample value averages the objects' resample values
+  (n/a → 0). Resamples in which a correlation is undefined are ignored for per-object intervals.
+  ``plcc_logistic`` gets no interval (a curve fit per resample is too slow for its worth).
+- Per-kind breakdown: within each (object, kind) the correlation over that kind's levels,
+  averaged over objects (n/a → 0, counted). It tells whether a metric orders the severity levels
+  of one distortion kind as people do.
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import curve_fit
+from scipy.stats import rankdata
+
+CRITERIA = ("plcc", "srocc", "krocc", "plcc_logistic")
+BOOTSTRAP_CRITERIA = ("plcc", "srocc", "krocc")
+MIN_MESHES = 3
+TIDY_COLUMNS = ["metric", "object", "criterion", "value", "n", "n_missing", "n_na",
+                "ci_low", "ci_high", "note"]
+NA_CONSTANT = "n/a: constant input"
+NA_FEW = f"n/a: fewer than {MIN_MESHES} meshes with a value and a score"
+NA_FIT = "n/a: logistic fit failed"
+MAX_LOGISTIC_SLOPE = 20.0
+
+
+# ---------------------------------------------------------------- batch correlations (rows)
+
+def _pearson_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Pearson r of each row pair of 2-D arrays; NaN for a constant row."""
+    xc = x - x.mean(axis=1, keepdims=True)
+    yc = y - y.mean(axis=1, keepdims=True)
+    constant = (np.ptp(x, axis=1) == 0) | (np.ptp(y, axis=1) == 0)
+    den = np.sqrt((xc * xc).sum(axis=1) * (yc * yc).sum(axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = (xc * yc).sum(axis=1) / den
+    r = np.clip(r, -1.0, 1.0)
+    r[constant] = np.nan
+    return r
+
+
+def _spearman_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return _pearson_rows(rankdata(x, axis=1), rankdata(y, axis=1))
+
+
+def _kendall_rows(x: np.ndarray, y: np.ndarray, chunk_bytes: float = 5e7) -> np.ndarray:
+    """Kendall tau-b of each row pair: Σ sx·sy / √(Σ|sx| Σ|sy|) over pairs, s = pair signs."""
+    b, n = x.shape
+    out = np.empty(b)
+    step = max(1, int(chunk_bytes // (8 * n * n)))
+    for start in range(0, b, step):
+        xs, ys = x[start:start + step], y[start:start + step]
+        sx = np.sign(xs[:, :, None] - xs[:, None, :])
+        sy = np.sign(ys[:, :, None] - ys[:, None, :])
+        den = np.sqrt(np.abs(sx).sum(axis=(1, 2)) * np.abs(sy).sum(axis=(1, 2)))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tau = (sx * sy).sum(axis=(1, 2)) / den
+        tau[den == 0] = np.nan
+        out[start:start + step] = np.clip(tau, -1.0, 1.0)
+    return out
+
+
+_ROWS = {"plcc": _pearson_rows, "srocc": _spearman_rows, "krocc": _kendall_rows}
+
+
+def goodness(values, lower_is_better: bool) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    return -values if lower_is_better else values
+
+
+def correlate(values, human, lower_is_better: bool) -> dict[str, float]:
+    """PLCC, SROCC and KROCC between a metric's goodness and the human scores (NaN = n/a)."""
+    x = goodness(values, lower_is_better)
+    y = np.asarray(human, dtype=float)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"correlate: values {x.shape} and human {y.shape} must be equal 1-D")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise ValueError("correlate: non-finite input (drop and count missing meshes first)")
+    if x.size < MIN_MESHES:
+        return {c: float("nan") for c in _ROWS}
+    return {c: float(f(x[None], y[None])[0]) for c, f in _ROWS.items()}
+
+
+# ---------------------------------------------------------------- VQEG logistic
+
+def _logistic5(x, b1, b2, b3, b4, b5):
+    return b1 * (0.5 - 1.0 / (1.0 + np.exp(np.clip(b2 * (x - b3), -50, 50)))) + b4 * x + b5
+
+
+def _logistic5_jac(x, b1, b2, b3, b4, b5):
+    e = 1.0 / (1.0 + np.exp(np.clip(b2 * (x - b3), -50, 50)))  # logistic of -b2 (x - b3)
+    slope = b1 * e * (1.0 - e)                                  # d f / d (b2 (x - b3))
+    return np.stack([0.5 - e, slope * (x - b3), -slope * b2, x, np.ones_like(x)], axis=1)
+
+
+def plcc_logistic(good: np.ndarray, human: np.ndarray) -> float:
+    """PLCC between the human scores and the VQEG 5-parameter logistic of the goodness.
+
+    The goodness is standardized first, the fit is constrained non-decreasing (b1, b2, b4 ≥ 0) so
+    a metric that orders meshes the wrong way cannot score well, the slope b2 is at most
+    ``MAX_LOGISTIC_SLOPE`` per standard deviation (a near step), and three starting slopes are
+    tried; NaN when every fit fails or the fitted curve is constant.
+    """
+    x, y = np.asarray(good, float), np.asarray(human, float)
+    if x.size < 6 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return float("nan")
+    z = (x - x.mean()) / x.std()
+    best, best_sse = None, np.inf
+    lower = [0.0, 0.0, -np.inf, 0.0, -np.inf]
+    upper = [np.inf, MAX_LOGISTIC_SLOPE, np.inf, np.inf, np.inf]
+    for slope in (0.5, 1.0, 3.0):
+        p0 = [np.ptp(y), slope, 0.0, 0.0, y.mean()]
+        try:
+            params, _ = curve_fit(_logistic5, z, y, p0=p0, jac=_logistic5_jac,
+                                  bounds=(lower, upper), max_nfev=2000)
+        except (RuntimeError, ValueError):
+            continue
+        sse = float(np.sum((_logistic5(z, *params) - y) ** 2))
+        if np.isfinite(sse) and sse < best_sse:
+            best, best_sse = params, sse
+    if best is None:
+        return float("nan")
+    fitted = _logistic5(z, *best)
+    if np.ptp(fitted) <= 1e-12 * max(1.0, np.abs(fitted).max()):
+        return float("nan")
+    return float(_pearson_rows(fitted[None], y[None])[0])
+
+
+# ---------------------------------------------------------------- the benchmark
+
+@dataclass
+class _Cell:
+    """One metric on one object: goodness and human score of the meshes that have both."""
+    x: np.ndarray
+    y: np.ndarray
+    kinds: np.ndarray
+    keys: np.ndarray          # mesh keys "kind_level", aligned with x and y
+    n_missing: int
+    unavailable: str          # "" or the "unavailable: …" reason
+
+
+def _resample_indices(seed: int, obj: str, n: int, n_boot: int) -> np.ndarray:
+    rng = np.random.default_rng([seed, zlib.crc32(obj.encode()), n])
+    return rng.integers(0, n, size=(n_boot, n))
+
+
+def _check_columns(df: pd.DataFrame, columns, what: str) -> None:
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise ValueError(f"{what}: missing columns {missing}")
+
+
+class Benchmark:
+    """Correlations of every metric with the human scores, per object and on average.
+
+    ``measure_table``: tidy (object, kind, level, metric, value, error); ``human_scores``:
+    (object, kind, level, miu); ``lower_is_better``: metric → bool (defaults to the metrics
+    registry).
+    """
+
+    def __init__(self, measure_table: pd.DataFrame, human_scores: pd.DataFrame,
+                 lower_is_better: dict[str, bool] | None = None, *, n_boot: int = 1000,
+                 seed: int = 0):
+        _check_columns(measure_table, ["object", "kind", "level", "metric", "value"],
+                       "measure table")
+        _check_columns(human_scores, ["object", "kind", "level", "miu"], "human scores")
+        self.n_boot, self.seed = int(n_boot), int(seed)
+        table = measure_table.copy()
+        table["error"] = table["error"].fillna("").astype(str) if "error" in table else ""
+        self.metrics = list(dict.fromkeys(table["metric"]))
+        self.lower_is_better = self._directions(lower_is_better)
+        self.objects = list(dict.fromkeys(list(table["object"]) + list(human_scores["object"])))
+        self.cells = self._cells(table, human_scores)
+        self._boot_cache: dict = {}
+
+    def _directions(self, given):
+        out = {}
+        for m in self.metrics:
+            if given is not None and m in given:
+                out[m] = bool(given[m])
+                continue
+            import metrics  # the registry, only when the caller did not say
+            try:
+                out[m] = bool(metrics.get(m).lower_is_better)
+            except Exception:
+                raise ValueError(f"metric {m!r}: direction unknown (pass lower_is_better)") from None
+        return out
+
+    def _cells(self, table: pd.DataFrame, human: pd.DataFrame) -> dict:
+        human = human.assign(key=human["kind"].astype(str) + "_" + human["level"].astype(str))
+        table = table.assign(key=table["kind"].astype(str) + "_" + table["level"].astype(str))
+        cells = {}
+        for obj in self.objects:
+            h = human[human["object"] == obj].drop_duplicates("key").set_index("key")
+            t_obj = table[table["object"] == obj]
+            for m in self.metrics:
+                t = t_obj[t_obj["metric"] == m].drop_duplicates("key").set_index("key")
+                keys = list(dict.fromkeys(list(h.index) + list(t.index)))
+                value = t["value"].reindex(keys).to_numpy(float)
+                score = h["miu"].reindex(keys).to_numpy(float)
+                ok = np.isfinite(value) & np.isfinite(score)
+                errors = t["error"] if len(t) else pd.Series(dtype=str)
+                unavailable = ""
+                if len(t) and not ok.any() and errors.str.startswith("unavailable").all():
+                    unavailable = str(errors.iloc[0])
+                kinds = np.array([k.rsplit("_", 1)[0] for k in keys])
+                cells[m, obj] = _Cell(goodness(value[ok], self.lower_is_better[m]), score[ok],
+                                      kinds[ok], np.array(keys)[ok], int((~ok).sum()),
+                                      unavailable)
+        return cells
+
+    # --------------------------------------------------------- point estimates and intervals
+
+    def _boot(self, metric: str, obj: str, criterion: str) -> np.ndarray:
+        key = (metric, obj, criterion)
+        if key not in self._boot_cache:
+            cell = self.cells[metric, obj]
+            n = cell.x.size
+            if n < MIN_MESHES or self.n_boot == 0:
+                self._boot_cache[key] = np.full(self.n_boot, np.nan)
+            else:
+                idx = _resample_indices(self.seed, obj, n, self.n_boot)
+                self._boot_cache[key] = _ROWS[criterion](cell.x[idx], cell.y[idx])
+        return self._boot_cache[key]
+
+    def _point(self, cell: _Cell, criterion: str) -> tuple[float, str]:
+        if cell.unavailable:
+            return float("nan"), cell.unavailable
+        if cell.x.size < MIN_MESHES:
+            return float("nan"), NA_FEW
+        if criterion == "plcc_logistic":
+            value = plcc_logistic(cell.x, cell.y)
+            constant = np.ptp(cell.x) == 0 or np.ptp(cell.y) == 0
+            return value, ("" if np.isfinite(value) else NA_CONSTANT if constant else NA_FIT)
+        value = float(_ROWS[criterion](cell.x[None], cell.y[None])[0])
+        return value, ("" if np.isfinite(value) else NA_CONSTANT)
+
+    def table(self, criteria=CRITERIA) -> pd.DataFrame:
+        """The tidy table: one row per metric × (object | "average") × criterion."""
+        rows = []
+        for m in self.metrics:
+            for criterion in criteria:
+                per_object, boots = [], []
+                for obj in self.objects:
+                    cell = self.cells[m, obj]
+                    value, note = self._point(cell, criterion)
+                    lo = hi = float("nan")
+                    if criterion in BOOTSTRAP_CRITERIA and not cell.unavailable:
+                        boot = self._boot(m, obj, criterion)
+                        boots.append(np.nan_to_num(boot, nan=0.0))
+                        if np.isfinite(boot).sum() >= max(1, self.n_boot // 2):
+                            lo, hi = np.nanpercentile(boot, [2.5, 97.5])
+                    na = int(not np.isfinite(value) and not cell.unavailable)
+                    per_object.append((value, cell, na))
+                    rows.append([m, obj, criterion, value, cell.x.size, cell.n_missing, na,
+                                 lo, hi, note])
+                rows.append(self._average_row(m, criterion, per_object, boots))
+        return pd.DataFrame(rows, columns=TIDY_COLUMNS)
+
+    def _average_row(self, m, criterion, per_object, boots):
+        n = sum(c.x.size for _, c, _ in per_object)
+        n_missing = sum(c.n_missing for _, c, _ in per_object)
+        n_na = sum(na for _, _, na in per_object)
+        unavailable = [c.unavailable for _, c, _ in per_object if c.unavailable]
+        if len(unavailable) == len(per_object):
+            return [m, "average", criterion, float("nan"), n, n_missing, 0, float("nan"),
+                    float("nan"), unavailable[0]]
+        value = float(np.mean([v if np.isfinite(v) else 0.0 for v, _, _ in per_object]))
+        notes = []
+        if n_na:
+            notes.append(f"{n_na} n/a counted as 0")
+        if unavailable:
+            notes.append(f"{len(unavailable)} objects unavailable, counted as 0")
+        lo = hi = float("nan")
+        if boots and self.n_boot:
+            avg = np.sum(boots, axis=0) / len(per_object)
+            lo, hi = np.percentile(avg, [2.5, 97.5])
+        return [m, "average", criterion, value, n, n_missing, n_na, lo, hi, "; ".join(notes)]
+
+    # --------------------------------------------------------- paired test and breakdown
+
+    def paired_test(self, a: str, b: str, criterion: str = "srocc") -> dict:
+        """Does metric ``a`` beat ``b`` on the average ``criterion``? Paired bootstrap.
+
+        Both metrics are scored on the same resamples of the meshes they share on each object.
+        ``p_value`` is one-sided, (1 + #{resamples with diff ≤ 0}) / (1 + n_boot), for
+        H0: a is not better than b.
+        """
+        diffs, observed = [], []
+        for obj in self.objects:
+            ca, cb = self.cells[a, obj], self.cells[b, obj]
+            shared, ia, ib = np.intersect1d(ca.keys, cb.keys, return_indices=True)
+            xa, xb, y = ca.x[ia], cb.x[ib], ca.y[ia]
+            if ca.unavailable or cb.unavailable or shared.size < MIN_MESHES:
+                raise ValueError(f"paired test {a} vs {b}: not comparable on object {obj!r}")
+            f = _ROWS[criterion]
+            obs = f(xa[None], y[None])[0], f(xb[None], y[None])[0]
+            observed.append(np.nan_to_num(obs[0]) - np.nan_to_num(obs[1]))
+            idx = _resample_indices(self.seed, obj, shared.size, self.n_boot)
+            diffs.append(np.nan_to_num(f(xa[idx], y[idx])) - np.nan_to_num(f(xb[idx], y[idx])))
+        diff = np.mean(diffs, axis=0)
+        lo, hi = np.percentile(diff, [2.5, 97.5])
+        return {"a": a, "b": b, "criterion": criterion, "diff": float(np.mean(observed)),
+                "ci_low": float(lo), "ci_high": float(hi),
+                "p_value": float((1 + np.sum(diff <= 0)) / (1 + self.n_boot))}
+
+    def kind_breakdown(self) -> pd.DataFrame:
+        """(metric, kind, criterion, value, n_objects, n_na): within-kind correlations, averaged."""
+        rows = []
+        for m in self.metrics:
+            cells = [self.cells[m, o] for o in self.objects]
+            if any(c.unavailable for c in cells):
+                continue
+            kinds = list(dict.fromkeys(k for c in cells for k in c.kinds))
+            for kind in kinds:
+                for criterion in BOOTSTRAP_CRITERIA:
+                    values = []
+                    for c in cells:
+                        sel = c.kinds == kind
+                        if sel.sum() < MIN_MESHES:
+                            values.append(np.nan)
+                            continue
+                        values.append(_ROWS[criterion](c.x[sel][None], c.y[sel][None])[0])
+                    values = np.asarray(values, float)
+                    rows.append([m, kind, criterion, float(np.nan_to_num(values).mean()),
+                                 len(values), int(np.isnan(values).sum())])
+        return pd.DataFrame(rows, columns=["metric", "kind", "criterion", "value", "n_objects",
+                                           "n_na"])
+
+
+def benchmark(measure_table: pd.DataFrame, human_scores: pd.DataFrame,
+              lower_is_better: dict[str, bool] | None = None, *, n_boot: int = 1000,
+              seed: int = 0) -> pd.DataFrame:
+    """Tidy correlation table (see :class:`Benchmark`)."""
+    return Benchmark(measure_table, human_scores, lower_is_better, n_boot=n_boot,
+                     seed=seed).table()
+
+
+# ---------------------------------------------------------------- reading the inputs
+
+MEASURE_COLUMNS = ["object", "kind", "level", "metric", "value", "seconds", "error"]
+HUMAN_COLUMNS = ["object", "kind", "level", "miu"]
+
+
+def read_measure_table(path) -> pd.DataFrame:
+    """``metrics.csv`` (or ``.parquet``) written by ``measure``; ``error`` "" when fine."""
+    from pathlib import Path
+
+    from .errors import ShapeGradingError
+    path = Path(path)
+    if not path.is_file():
+        raise ShapeGradingError(f"{path}: no measure table here (run 'shape-grading measure')")
+    table = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(
+        path, keep_default_na=False, na_values=["", "nan", "NaN"])
+    missing = [c for c in MEASURE_COLUMNS if c not in table.columns]
+    if missing:
+        raise ShapeGradingError(f"{path}: missing columns {missing}")
+    table["error"] = table["error"].fillna("").astype(str)
+    table["level"] = table["level"].astype(int)
+    return table
+
+
+def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
+    """``human_scores.csv`` and its provenance (the ``human_scores.json`` sidecar, if any).
+
+    The provenance dict always has ``observers``: "simulated observers" when any row (or the
+    sidecar) says so, else "human".
+    """
+    import json
+    from pathlib import Path
+
+    from .errors import ShapeGradingError
+    path = Path(path)
+    if not path.is_file():
+        raise ShapeGradingError(f"{path}: no human scores here (run 'shape-grading scores')")
+    scores = pd.read_csv(path)
+    missing = [c for c in HUMAN_COLUMNS if c not in scores.columns]
+    if missing:
+        raise ShapeGradingError(f"{path}: missing columns {missing}")
+    scores["level"] = scores["level"].astype(int)
+    sidecar = path.with_suffix(".json")
+    info = {}
+    if sidecar.is_file():
+        try:
+            info = json.loads(sidecar.read_text())
+        except json.JSONDecodeError as exc:
+            raise ShapeGradingError(f"{sidecar}: not valid JSON ({exc})") from None
+    simulated = info.get("observers") == "simulated observers" or (
+        "observers" in scores and (scores["observers"] == "simulated observers").any())
+    info["observers"] = "simulated observers" if simulated else "human"
+    return scores, info
