@@ -19,12 +19,16 @@ def poisson_reconstruction(
     """
     import pymeshlab  # heavy; only this distortion needs it
 
-    points, face_index = poisson_disk_sample(mesh, round_half_up(s * len(mesh.vertices)), rng)
+    count = round_half_up(s * len(mesh.vertices))
+    points, face_index = poisson_disk_sample(mesh, count, rng)
     normals = np.asarray(mesh.face_normals, dtype=np.float64)[face_index]
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=points, v_normals_matrix=normals))
     ms.generate_surface_reconstruction_screened_poisson(depth=int(depth), threads=1)
     out = ms.current_mesh()
+    if out.face_number() == 0:
+        raise ValueError(f"screened Poisson reconstruction of {count} samples (s={s} × "
+                         f"{len(mesh.vertices)} vertices) produced no surface; too few samples")
     result = new_mesh(out.vertex_matrix(), out.face_matrix())
     result.remove_unreferenced_vertices()
     return new_mesh(result.vertices, result.faces)

@@ -307,6 +307,8 @@ def resolve(
         if not Path(mesh_path).is_file():
             raise ManifestError(f"{where}: file not found")
         specs.append(ObjectSpec(name=name, source=str(mesh_path), path=Path(mesh_path).resolve()))
+    if not specs:
+        raise ManifestError(f"{path.name}: profile {profile!r}: no objects selected and no --mesh given")
     params = copy.deepcopy(doc["kinds"])
     for kind, levels in prof["overrides"]["kinds"].items():
         for level, values in levels.items():
