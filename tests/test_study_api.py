@@ -252,6 +252,8 @@ def test_malformed_judgments_get_4xx_with_a_message(client, db, body, content_ty
                     headers={**bearer(token), "Content-Type": content_type})
     assert 400 <= r.status_code < 500, r.text
     assert isinstance(r.json()["error"], str) and r.json()["error"]
+    if body.startswith(b"{not"):
+        assert r.json()["error"].startswith("request body is not valid JSON")
     assert n_judgments(db) == 0
 
 
@@ -319,6 +321,8 @@ def test_meshbuf_uses_uint32_indices_for_large_meshes():
 
 def test_admin_export_needs_the_token(client, db):
     token, state = new_subject(client, gender="man")
+    r = client.get("/api/admin/export", headers=bearer(ADMIN))
+    assert r.status_code == 409 and "no complete sessions" in r.json()["error"]
     for _ in range(84):
         state = judge(client, token, state).json()
     for headers in ({}, bearer("wrong"), {"Authorization": ADMIN}):
@@ -334,6 +338,13 @@ def test_admin_export_needs_the_token(client, db):
     store = JudgmentStore(db)
     session = store.sessions()[0]
     assert points == {m.removeprefix("bunny_"): p for m, p in store.points(session["id"]).items()}
+    assert sorted(n for n in archive.namelist() if n.startswith("human/")) == [
+        "human/human_scores.csv", "human/human_scores.json", "human/user_study_stats.json"]
+    stats = json.loads(archive.read("human/user_study_stats.json"))
+    assert stats == {"bunny": {"miu": {k: float(p) for k, p in points.items()}}}  # one session
+    sidecar = json.loads(archive.read("human/human_scores.json"))
+    assert sidecar["observers"] == "human" and sidecar["n_subjects"] == 1
+    assert client.get("/api/admin/export", headers=bearer(ADMIN)).content == r.content
     listing = client.get("/api/admin/sessions", headers=bearer(ADMIN)).json()["sessions"]
     assert [(x["object"], x["n_judgments"]) for x in listing] == [("bunny", 84)]
 

@@ -71,6 +71,9 @@ def _error(status: int, message: str) -> JSONResponse:
 def _validation_message(exc: RequestValidationError) -> str:
     parts = []
     for e in exc.errors():
+        if e.get("type") == "json_invalid":
+            parts.append(f"request body is not valid JSON ({e.get('ctx', {}).get('error', '?')})")
+            continue
         where = ".".join(str(x) for x in e.get("loc", ()) if x != "body") or "body"
         parts.append(f"{where}: {e.get('msg', 'invalid')}")
     return "; ".join(parts) or "invalid request"
@@ -348,7 +351,10 @@ def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token
     @app.get("/api/admin/export")
     def admin_export(authorization: Optional[str] = Header(None)):
         require_admin(authorization)
-        data = export.zip_bytes(study.store)
+        try:
+            data = export.zip_bytes(study.store, study.dataset.root)
+        except export.NothingToExport as exc:
+            raise HTTPException(409, str(exc)) from None
         return Response(data, media_type="application/zip", headers={
             "Content-Disposition": 'attachment; filename="shape-grading-study.zip"'})
 

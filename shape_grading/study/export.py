@@ -1,9 +1,12 @@
 """The admin export: the judgment store's results as one zip archive.
 
-Members (in this order, each with a fixed timestamp so equal content gives equal bytes):
+Members (each with a fixed timestamp, so equal content gives equal bytes):
 
-- ``subjects/{published per-subject name}.json`` — one file per complete session, written by
-  :func:`shape_grading.published.export_subjects` (``{"{kind}_{level}": points}``).
+- ``subjects/{published per-subject name}.json`` — one file per complete session,
+  ``{"{kind}_{level}": points}``, flagged T/F by the screening of :mod:`shape_grading.scores`
+  (written by :func:`shape_grading.published.export_subjects`);
+- ``human/human_scores.csv``, ``human/user_study_stats.json``, ``human/human_scores.json`` —
+  the human scores of :func:`shape_grading.scores.compute_scores` (default screening).
 """
 from __future__ import annotations
 
@@ -13,21 +16,30 @@ import zipfile
 from pathlib import Path
 
 from .. import published
+from ..errors import ShapeGradingError
+from ..scores import compute_scores, write_scores
 from ..store import JudgmentStore
 
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
-def _add(archive: zipfile.ZipFile, name: str, data: bytes) -> None:
-    info = zipfile.ZipInfo(name, date_time=_EPOCH)
-    info.compress_type = zipfile.ZIP_DEFLATED
-    archive.writestr(info, data)
+class NothingToExport(ShapeGradingError):
+    """The store holds no complete session yet."""
 
 
-def zip_bytes(store: JudgmentStore) -> bytes:
-    """The export archive of every complete session in ``store``."""
+def zip_bytes(store: JudgmentStore, dataset_dir) -> bytes:
+    """The export archive of every complete session in ``store`` (checked against the dataset)."""
+    if not any(s["complete"] for s in store.sessions()):
+        raise NothingToExport(f"{store.path}: no complete sessions to export yet")
+    result = compute_scores(store, dataset_dir)
     buffer = io.BytesIO()
     with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(buffer, "w") as archive:
-        for path in sorted(published.export_subjects(store, Path(tmp))):
-            _add(archive, f"subjects/{path.name}", path.read_bytes())
+        tmp = Path(tmp)
+        files = [("subjects", p) for p in
+                 published.export_subjects(store, tmp / "subjects", result.verdicts)]
+        files += [("human", p) for p in write_scores(result, tmp / "human")]
+        for folder, path in sorted(files):
+            info = zipfile.ZipInfo(f"{folder}/{path.name}", date_time=_EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(info, path.read_bytes())
     return buffer.getvalue()

@@ -78,8 +78,10 @@ async function show(newState) {
     const left = state.objects_total - state.objects_done;
     $("progress-text").textContent = `${state.objects_done} of ${state.objects_total} objects graded`;
     $("progress-bar").style.width = "100%";
+    $("done-title").textContent = state.objects_done === 0 ? "Welcome" : "Thank you!";
     if (state.next_object) {
-      $("done-text").textContent = `Object ${state.objects_done} of ${state.objects_total} is done. ` +
+      $("done-text").textContent = state.objects_done === 0 ? "Press the button to begin." :
+        `Object ${state.objects_done} of ${state.objects_total} is done. ` +
         `${left} more to go — continue with the next object whenever you like.`;
       $("next").hidden = false;
       setPhase("done");

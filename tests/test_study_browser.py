@@ -1,0 +1,212 @@
+"""The browser study in a real headless Chromium (Debian's /usr/bin/chromium, driven by Playwright):
+the page draws the three views with WebGL, a whole 84-judgment session is clicked through,
+a reload resumes, and the frame rate with three 50,000-face meshes is measured.
+
+Set ``SHAPE_GRADING_SCREENSHOT=path.png`` to keep a copy of the screenshot.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from shape_grading.store import JudgmentStore
+from shape_grading.study.app import create_app
+from test_study_api import make_dataset
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+
+pytestmark = [
+    pytest.mark.slow, pytest.mark.browser,
+    pytest.mark.skipif(not CHROMIUM.exists(),
+                       reason="no browser: /usr/bin/chromium is absent (Debian package 'chromium')"),
+]
+
+# Non-background pixels of each canvas (the viewer clears to white).
+COUNT_DRAWN = """(ids) => ids.map((id) => {
+  const src = document.getElementById(id);
+  const c = document.createElement('canvas');
+  c.width = src.width; c.height = src.height;
+  const ctx = c.getContext('2d');
+  ctx.drawImage(src, 0, 0);
+  const d = ctx.getImageData(0, 0, c.width, c.height).data;
+  let n = 0;
+  for (let i = 0; i < d.length; i += 4)
+    if (Math.abs(d[i] - 255) + Math.abs(d[i + 1] - 255) + Math.abs(d[i + 2] - 255) > 24) n++;
+  return { drawn: n, total: c.width * c.height };
+})"""
+VIEWS = ["view-left", "view-right", "view-reference"]
+
+
+class Server:
+    """uvicorn serving ``app`` on a free 127.0.0.1 port in a background thread."""
+
+    def __init__(self, app):
+        import uvicorn
+
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        self.server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=self.port,
+                                                    log_level="warning"))
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    def __enter__(self):
+        self.thread.start()
+        deadline = time.monotonic() + 20
+        while not self.server.started:
+            assert time.monotonic() < deadline, "uvicorn did not start"
+            time.sleep(0.05)
+        return f"http://127.0.0.1:{self.port}/"
+
+    def __exit__(self, *exc):
+        self.server.should_exit = True
+        self.thread.join(10)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        yield b
+        b.close()
+
+
+def wait_ready(page, judged):
+    page.wait_for_selector(f'#progress[data-ready="1"][data-judged="{judged}"]', timeout=15000)
+
+
+def test_whole_session_by_clicking(browser, tmp_path):
+    dataset = make_dataset(tmp_path / "dataset")
+    db = tmp_path / "judgments.sqlite"
+    with Server(create_app(dataset, db, render="mid", admin_token="t")) as url:
+        page = browser.new_page(viewport={"width": 1280, "height": 860})
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(url)
+        page.wait_for_selector('body[data-phase="form"]')
+        page.select_option("#gender", "others")
+        page.select_option("#age-band", "35-44")
+        page.click("#start")
+        wait_ready(page, 0)
+        page.wait_for_timeout(300)  # a few frames
+
+        # all three views drew the mesh, and it turns
+        first = page.evaluate(COUNT_DRAWN, VIEWS)
+        for view, c in zip(VIEWS, first):
+            assert c["drawn"] > 0.03 * c["total"], (view, c)
+        before = page.evaluate("() => document.getElementById('view-reference').toDataURL()")
+        page.wait_for_timeout(250)
+        assert page.evaluate("() => document.getElementById('view-reference').toDataURL()") != before
+        shot = tmp_path / "study_screenshot.png"
+        page.screenshot(path=str(shot))
+        if os.environ.get("SHAPE_GRADING_SCREENSHOT"):
+            target = Path(os.environ["SHAPE_GRADING_SCREENSHOT"])
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(shot, target)
+
+        # a drag turns the views and is not a choice
+        yaw = page.evaluate("() => window.studyTurntable.yaw")
+        box = page.locator("#view-left").bounding_box()
+        page.mouse.move(box["x"] + 50, box["y"] + 50)
+        page.mouse.down()
+        page.mouse.move(box["x"] + 150, box["y"] + 60, steps=5)
+        page.mouse.up()
+        page.wait_for_timeout(100)
+        assert page.evaluate("() => window.studyTurntable.yaw") > yaw + 0.5
+        assert page.get_attribute("#progress", "data-judged") == "0"
+
+        # click through the whole session: always the candidate with the lower level
+        started = time.monotonic()
+        reload_seconds = 0.0
+        for k in range(84):
+            if k == 40:  # a reload resumes where the subject was
+                t0 = time.monotonic()
+                page.reload()
+                wait_ready(page, 40)
+                reload_seconds = time.monotonic() - t0
+            wait_ready(page, k)
+            s = page.evaluate("() => window.studyState.session")
+            assert s["judged"] == k and s["round"] == k // 14 + 1
+            text = page.inner_text("#progress-text")
+            assert f"round {s['round']}/6" in text and f"judgment {k + 1}/84" in text
+            side = "left" if int(s["left"][-1]) <= int(s["right"][-1]) else "right"
+            if k % 7 == 3:  # some by keyboard
+                page.keyboard.press("ArrowLeft" if side == "left" else "ArrowRight")
+            else:
+                page.click(f"#view-{side}")
+        page.wait_for_selector('body[data-phase="done"]', timeout=15000)
+        seconds = time.monotonic() - started
+        assert "Thank you" in page.inner_text("#done")
+        assert not errors, errors
+
+        store = JudgmentStore(db)
+        (session,) = store.sessions()
+        assert session["complete"] and session["n_judgments"] == 84
+        assert (session["gender"], session["age_band"], session["render"]) == ("others", "35-44", "mid")
+        points = store.points(session["id"])
+        assert sum(points.values()) == 84
+        assert np.mean([p for m, p in points.items() if m.endswith("_1")]) > \
+            np.mean([p for m, p in points.items() if m.endswith("_4")])
+
+        # the next object starts a new session
+        page.click("#next")
+        wait_ready(page, 0)
+        assert page.evaluate("() => window.studyState.session.object") == "cup"
+        page.keyboard.press("2")
+        wait_ready(page, 1)
+        assert len(store.sessions()) == 2
+        page.close()
+
+    timing = {"click_through_seconds": round(seconds, 2), "reload_seconds": round(reload_seconds, 2),
+              "screenshot": str(shot)}
+    print("study click-through:", json.dumps(timing))
+    assert seconds < 120
+
+
+def torus(n_major=250, n_minor=100, R=1.0, r=0.35):
+    """A closed torus with 2 * n_major * n_minor triangles (50,000 by default)."""
+    u, v = np.meshgrid(np.arange(n_major) * 2 * np.pi / n_major,
+                       np.arange(n_minor) * 2 * np.pi / n_minor, indexing="ij")
+    vertices = np.stack([(R + r * np.cos(v)) * np.cos(u), r * np.sin(v),
+                         (R + r * np.cos(v)) * np.sin(u)], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
+    a, b = i * n_minor + j, ((i + 1) % n_major) * n_minor + j
+    c, d = ((i + 1) % n_major) * n_minor + (j + 1) % n_minor, i * n_minor + (j + 1) % n_minor
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def test_frame_rate_with_three_50k_face_meshes(browser, tmp_path):
+    dataset = make_dataset(tmp_path / "dataset", objects=("torus",), reference=lambda _: torus(),
+                           names=[("whiteNoise", 1), ("whiteNoise", 2)])
+    assert json.loads((dataset / "dataset.json").read_text())["objects"]["torus"]["faces"] == 50000
+    with Server(create_app(dataset, tmp_path / "j.sqlite", render="specular")) as url:
+        page = browser.new_page(viewport={"width": 1280, "height": 860})
+        page.goto(url)
+        page.wait_for_selector('body[data-phase="form"]')
+        page.click("#start")
+        wait_ready(page, 0)
+        page.wait_for_timeout(500)
+        drawn = page.evaluate(COUNT_DRAWN, VIEWS)
+        assert all(c["drawn"] > 0.03 * c["total"] for c in drawn), drawn
+        f0, t0 = page.evaluate("() => [window.studyTurntable.frames, performance.now()]")
+        page.wait_for_timeout(2000)
+        f1, t1 = page.evaluate("() => [window.studyTurntable.frames, performance.now()]")
+        page.close()
+    fps = (f1 - f0) / ((t1 - t0) / 1000)
+    print(f"study frame rate, three 50,000-face meshes (headless SwiftShader): {fps:.1f} fps")
+    assert f1 > f0  # information, not a threshold: software rendering is far slower than a GPU
