@@ -1,0 +1,129 @@
+"""Mesh Laplacians for SAUCD (SPEC §4.1–4.3, §4.9).
+
+Conventions: vertices V are an (N, 3) float64 array, faces F an (M, 3) int64 array of vertex
+indices; a mesh is a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair. Lengths are in the
+mesh's own units, areas in units², the cotan operator in 1/units².
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+OPERATORS = ("cotan", "topology")
+COT_CLAMP = 1e3          # each cotangent is clamped to [-COT_CLAMP, COT_CLAMP] (SPEC §4.2)
+AREA_FLOOR = 1e-12       # mixed areas are floored at AREA_FLOOR * mean(A) (SPEC §4.1)
+
+
+def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Return (vertices float64 C-order (N, 3), faces int64 C-order (M, 3)) of a mesh.
+
+    ``mesh`` is a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair of array-likes.
+    """
+    if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
+        vertices, faces = mesh.vertices, mesh.faces
+    else:
+        vertices, faces = mesh
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (N, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"faces must have shape (M, 3), got {faces.shape}")
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise ValueError(f"face index out of range for {len(vertices)} vertices")
+    return vertices, faces
+
+
+def _corner_geometry(vertices: np.ndarray, faces: np.ndarray):
+    """Per face corner c (= 0, 1, 2 at vertex faces[:, c]): dot product and |cross product|
+    of the two edge vectors leaving that corner, plus the squared length of the edge opposite it.
+    """
+    p = vertices[faces]                                  # (M, 3 corners, 3 xyz)
+    a = np.roll(p, -1, axis=1) - p                       # edge to the next corner
+    b = np.roll(p, -2, axis=1) - p                       # edge to the previous corner
+    dot = np.einsum("mcx,mcx->mc", a, b)
+    cross = np.linalg.norm(np.cross(a, b), axis=2)       # = 2 * triangle area, same per corner
+    opposite_sq = np.einsum("mcx,mcx->mc", a - b, a - b)
+    return dot, cross, opposite_sq
+
+
+def _clamped_cot(dot: np.ndarray, cross: np.ndarray) -> np.ndarray:
+    """cot = dot/|cross| clamped to [-1e3, 1e3]; a zero cross product gives ±1e3 (0 if dot = 0)."""
+    return np.clip(dot / np.maximum(cross, np.finfo(np.float64).tiny), -COT_CLAMP, COT_CLAMP)
+
+
+def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Cotangent of the angle at every face corner, (M, 3), clamped to [-1e3, 1e3]."""
+    dot, cross, _ = _corner_geometry(vertices, faces)
+    return _clamped_cot(dot, cross)
+
+
+def mixed_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Mixed Voronoi area per vertex (Meyer et al. 2003), floored at 1e-12·mean, shape (N,).
+
+    Non-obtuse triangle: corner i gets ⅛(|e_ij|² cot θ_k + |e_ik|² cot θ_j). Obtuse (or
+    zero-area) triangle: area/2 at the obtuse corner, area/4 at the other two.
+    """
+    dot, cross, opposite_sq = _corner_geometry(vertices, faces)
+    cot = _clamped_cot(dot, cross)
+    area = 0.5 * cross[:, 0]
+    # Voronoi share of corner c: edges c->c+1 and c->c+2 are opposite corners c+2 and c+1.
+    voronoi = (np.roll(opposite_sq, -2, axis=1) * np.roll(cot, -2, axis=1)
+               + np.roll(opposite_sq, -1, axis=1) * np.roll(cot, -1, axis=1)) / 8.0
+    obtuse_corner = dot < 0
+    obtuse = obtuse_corner.any(axis=1) | (area <= 0)
+    share = np.where(obtuse_corner, 0.5, 0.25) * area[:, None]
+    corner_area = np.where(obtuse[:, None], share, voronoi)
+    areas = np.bincount(faces.ravel(), weights=corner_area.ravel(), minlength=len(vertices))
+    floor = AREA_FLOOR * areas.mean() if len(areas) else 0.0
+    return np.maximum(areas, floor)
+
+
+def cotan_edge_weights(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
+    """Symmetric sparse matrix of w_ij = ½|Σ cot θ| over the angles opposite edge ij."""
+    n = len(vertices)
+    cot = corner_cotangents(vertices, faces)
+    # The edge opposite corner c joins corners c+1 and c+2.
+    i = np.roll(faces, -1, axis=1).ravel()
+    j = np.roll(faces, -2, axis=1).ravel()
+    keep = i != j                      # a face with a repeated vertex has no edge there
+    i, j, c = i[keep], j[keep], cot.ravel()[keep]
+    summed = sp.coo_matrix((np.concatenate([c, c]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                           shape=(n, n)).tocsr()
+    summed.data = 0.5 * np.abs(summed.data)
+    return summed
+
+
+def adjacency(faces: np.ndarray, n: int) -> sp.csr_matrix:
+    """0/1 symmetric adjacency matrix of the mesh edges, shape (n, n)."""
+    i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
+    j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
+    keep = i != j
+    i, j = i[keep], j[keep]
+    a = sp.coo_matrix((np.ones(2 * len(i)), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                      shape=(n, n)).tocsr()
+    a.data[:] = 1.0
+    return a
+
+
+def _graph_laplacian(weights: sp.csr_matrix) -> sp.csr_matrix:
+    """diag(weights·1) − weights, as CSR."""
+    degree = np.asarray(weights.sum(axis=1)).ravel()
+    return (sp.diags(degree) - weights).tocsr()
+
+
+def laplacian(mesh, operator: str = "cotan") -> sp.csr_matrix:
+    """Sparse symmetric Laplacian of a mesh, shape (N, N).
+
+    ``"cotan"``: the revised DLBO (seed Eq. 15), L_ij = −w_ij/√(A_i A_j), L_ii = Σ_j w_ij/√(A_i A_j),
+    positive semidefinite with L·1 = 0. ``"topology"``: the graph Laplacian D − A of the edges.
+    """
+    vertices, faces = mesh_arrays(mesh)
+    if operator == "cotan":
+        inv_sqrt_area = 1.0 / np.sqrt(mixed_areas(vertices, faces))
+        scale = sp.diags(inv_sqrt_area)
+        return _graph_laplacian((scale @ cotan_edge_weights(vertices, faces) @ scale).tocsr())
+    if operator == "topology":
+        return _graph_laplacian(adjacency(faces, len(vertices)))
+    raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")

@@ -1,0 +1,99 @@
+"""Spectrum AUC Difference (SPEC §4.5–4.8): pruning, normalization, area difference, weights.
+
+All steps act on ``Spectrum`` objects (metrics.spectrum) and are vectorized over eigenvalues and
+grid segments. Frequencies after normalization (λ') are dimensionless; SAUCD ∈ [0, 2].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .spectrum import Spectrum, spectrum
+from .weights import KNOTS, N_KNOTS, validate_weights
+
+PRUNE_PER_VERTICES = 1000      # drop ⌊N/1000⌋ = ⌊0.001·N⌋ largest eigenpairs (SPEC §4.5)
+
+
+def pruned(spec: Spectrum) -> tuple[np.ndarray, np.ndarray]:
+    """(λ, F) without the ⌊0.001·N⌋ eigenpairs of largest λ."""
+    keep = len(spec.eigenvalues) - len(spec.eigenvalues) // PRUNE_PER_VERTICES
+    return spec.eigenvalues[:keep], spec.amplitudes[:keep]
+
+
+def normalized(eigenvalues: np.ndarray, amplitudes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(λ/a², a·F) with a = ∫F dλ (trapezoid): a spectrum of unit area."""
+    area = float(np.trapezoid(amplitudes, eigenvalues))
+    if not np.isfinite(area) or area <= 0:
+        raise ValueError(f"spectrum has no area (a = {area}); is the mesh degenerate?")
+    return eigenvalues / area**2, amplitudes * area
+
+
+def normalized_spectrum(spec: Spectrum) -> tuple[np.ndarray, np.ndarray]:
+    """Pruned, then normalized (λ', F') of a spectrum (SPEC §4.5–4.6)."""
+    return normalized(*pruned(spec))
+
+
+def difference_on_grid(test: Spectrum, reference: Spectrum) -> tuple[np.ndarray, np.ndarray]:
+    """Merged sorted grid of both λ' sets and H = F̂' − F'_gt on it (SPEC §4.7).
+
+    Each spectrum is linearly interpolated inside its own range and 0 outside; at its own grid
+    points it takes its own values (seed Eqs. 5, 7).
+    """
+    lam_t, amp_t = normalized_spectrum(test)
+    lam_r, amp_r = normalized_spectrum(reference)
+    merged = np.concatenate([lam_t, lam_r])
+    order = np.argsort(merged, kind="stable")
+    grid = merged[order]
+    position = np.empty_like(order)
+    position[order] = np.arange(len(order))           # grid index of every original point
+    on_test = np.interp(grid, lam_t, amp_t, left=0.0, right=0.0)
+    on_reference = np.interp(grid, lam_r, amp_r, left=0.0, right=0.0)
+    on_test[position[:len(lam_t)]] = amp_t
+    on_reference[position[len(lam_t):]] = amp_r
+    return grid, on_test - on_reference
+
+
+def segment_areas(grid: np.ndarray, difference: np.ndarray) -> np.ndarray:
+    """Exact area of |H| over each grid segment, H linear between grid points (SPEC §4.7).
+
+    Same sign: ½|H_i + H_{i−1}|·Δλ; opposite signs (two triangles):
+    (H_i² + H_{i−1}²)/(2|H_i − H_{i−1}|)·Δλ. Returns len(grid) − 1 areas.
+    """
+    width = np.diff(grid)
+    left, right = difference[:-1], difference[1:]
+    same_sign = left * right >= 0
+    trapezoid = 0.5 * np.abs(left + right) * width
+    jump = np.abs(right - left)                        # > 0 wherever the signs differ
+    triangles = np.divide(left**2 + right**2, 2 * jump, out=np.zeros_like(width),
+                          where=~same_sign) * width
+    return np.where(same_sign, trapezoid, triangles)
+
+
+def knot_masses(test: Spectrum, reference: Spectrum) -> np.ndarray:
+    """B_k (k = 0..19): segment areas shared among knots by the hat function of each knot at the
+    segment's right end (w(λ) linear between knots, constant beyond), so that the weighted SAUCD
+    is ``knot_masses(test, reference) @ weights``."""
+    grid, difference = difference_on_grid(test, reference)
+    areas = segment_areas(grid, difference)
+    step = KNOTS[1] - KNOTS[0]
+    position = np.clip(grid[1:], KNOTS[0], KNOTS[-1]) / step     # in knot units, 0..19
+    lower = np.minimum(np.floor(position).astype(np.int64), N_KNOTS - 2)
+    upper_share = position - lower                               # ∈ [0, 1]
+    return (np.bincount(lower, weights=areas * (1 - upper_share), minlength=N_KNOTS)
+            + np.bincount(lower + 1, weights=areas * upper_share, minlength=N_KNOTS))
+
+
+def saucd_from_spectra(test: Spectrum, reference: Spectrum, weights=None) -> float:
+    """SAUCD between two spectra; with ``weights`` (20 non-negative numbers at KNOTS), the
+    human-adjusted SAUCD Σ_k w_k·B_k."""
+    if weights is None:
+        return float(segment_areas(*difference_on_grid(test, reference)).sum())
+    return float(knot_masses(test, reference) @ validate_weights(weights))
+
+
+def saucd(test_mesh, reference_mesh, weights=None, operator: str = "cotan", cache_dir=None,
+          max_vertices: int | None = None) -> float:
+    """SAUCD between two meshes (lower is more similar), see saucd_from_spectra."""
+    test = spectrum(test_mesh, operator, cache_dir=cache_dir, max_vertices=max_vertices)
+    reference = spectrum(reference_mesh, operator, cache_dir=cache_dir, max_vertices=max_vertices)
+    return saucd_from_spectra(test, reference, weights)

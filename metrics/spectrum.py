@@ -1,0 +1,240 @@
+"""Exact mesh spectrum for SAUCD (SPEC §4.4): all eigenvalues and the amplitudes F_k = ‖u_kᵀX‖₂.
+
+Only the three projections u_kᵀX per eigenvector are needed, never the N×N eigenvectors, so the
+engine avoids forming them (all steps are LAPACK, every eigenpair is exact to round-off):
+
+1. ``dsytrd``: Householder reduction L = Q T Qᵀ in place in one dense N×N array (O(N³), the only
+   cubic step — the same one ``scipy.linalg.eigh(..., eigvals_only=True)`` performs).
+2. ``dormtr``: Y = QᵀX, applying the reflectors to the 3 coordinate columns (O(N²)).
+3. The dense array is released; T + sI = B Bᵀ by ``dpttrf`` (B lower bidiagonal, s a tiny shift
+   making the positive semidefinite T definite), then ``dbdsqr`` computes B = W Σ Pᵀ and
+   overwrites Y with WᵀY by carrying only those 3 columns through its rotations (O(N²) time,
+   O(N) memory). The eigenvalues are λ_k = σ_k² − s and the projections u_kᵀX = (WᵀY)_k.
+   Should ``dpttrf``/``dbdsqr`` fail, the tridiagonal eigenvectors come from ``dstemr`` instead.
+
+``dormtr`` and ``dbdsqr`` are not wrapped by ``scipy.linalg.lapack``; they are called through
+the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
+Peak memory: one dense N×N float64 array plus O(N) (the dstemr fallback adds a second one).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import cython_lapack, lapack
+
+from .laplacian import laplacian, mesh_arrays
+
+DEFAULT_MAX_VERTICES = 20_000
+MAX_VERTICES_ENV = "SHAPE_GRADING_MAX_VERTICES"
+# Measured wall time of spectrum() divided by N³ (N = 4000 bunny, 2 shared cores): see
+# benchmarks/bench_spectrum.py. Used only for the estimate in the MeshTooLarge message.
+SECONDS_PER_CUBED_VERTEX = 6e-11
+# Relative shift making T + sI numerically definite for the Cholesky factorization; eigenvalue
+# errors stay O(eps·‖T‖) and a smaller shift keeps the small eigenvectors sharper.
+_CHOLESKY_SHIFT = 1e-9
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """Spectrum of a mesh before pruning and normalization.
+
+    ``eigenvalues``: all N eigenvalues of the Laplacian, ascending, ≥ 0 (1/units² for the cotan
+    operator, dimensionless for the topology operator). ``amplitudes``: F_k = ‖u_kᵀ X‖₂ ≥ 0 with
+    X the centred vertex coordinates (units of the mesh), one per eigenvalue.
+    """
+
+    eigenvalues: np.ndarray
+    amplitudes: np.ndarray
+
+    def __post_init__(self):
+        for name in ("eigenvalues", "amplitudes"):      # private read-only copies: safe to cache
+            values = np.array(getattr(self, name), dtype=np.float64)
+            values.setflags(write=False)
+            object.__setattr__(self, name, values)
+        if self.eigenvalues.shape != self.amplitudes.shape or self.eigenvalues.ndim != 1:
+            raise ValueError("eigenvalues and amplitudes must be 1-D arrays of the same length")
+
+
+class MeshTooLarge(ValueError):
+    """The mesh has more vertices than the exact dense eigensolver is allowed to handle."""
+
+
+def max_vertices_limit(max_vertices: int | None = None) -> int:
+    """The vertex limit: the argument, else env SHAPE_GRADING_MAX_VERTICES, else 20,000."""
+    if max_vertices is not None:
+        return int(max_vertices)
+    raw = os.environ.get(MAX_VERTICES_ENV)
+    if raw is None or raw.strip() == "":
+        return DEFAULT_MAX_VERTICES
+    try:
+        return int(raw)
+    except ValueError:
+        raise ValueError(f"environment variable {MAX_VERTICES_ENV}={raw!r} is not an integer") from None
+
+
+def check_size(n_vertices: int, max_vertices: int | None = None) -> None:
+    """Raise MeshTooLarge (before any allocation) if n_vertices exceeds the limit."""
+    limit = max_vertices_limit(max_vertices)
+    if n_vertices <= limit:
+        return
+    memory_gb = 2 * n_vertices**2 * 8 / 1e9
+    minutes = SECONDS_PER_CUBED_VERTEX * n_vertices**3 / 60
+    raise MeshTooLarge(
+        f"mesh has {n_vertices} vertices, more than the limit of {limit} for the exact SAUCD "
+        f"spectrum (estimated {memory_gb:.1f} GB of memory and {minutes:.0f} min on a laptop); "
+        f"simplify the mesh or raise the limit with max_vertices=... or the environment "
+        f"variable {MAX_VERTICES_ENV}")
+
+
+def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = None) -> Spectrum:
+    """Spectrum of a mesh (SPEC §4.4), computed without any cache."""
+    vertices, faces = mesh_arrays(mesh)
+    check_size(len(vertices), max_vertices)
+    signal = vertices - vertices.mean(axis=0)
+    eigenvalues, projections = eigen_projections(laplacian((vertices, faces), operator), signal)
+    return Spectrum(eigenvalues, np.linalg.norm(projections, axis=1))
+
+
+def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | None = None) -> Spectrum:
+    """Spectrum of a mesh (SPEC §4.4), through the on-disk cache when one is configured.
+
+    Cache folder: ``cache_dir``, else env SHAPE_GRADING_CACHE, else no cache.
+    Vertex limit: ``max_vertices``, else env SHAPE_GRADING_MAX_VERTICES, else 20,000.
+    """
+    from .spectrum_cache import shared_cache   # spectrum_cache builds on this module
+
+    cache = shared_cache(cache_dir)
+    if cache is None:
+        return compute_spectrum(mesh, operator, max_vertices)
+    return cache.get_or_compute(mesh, operator, max_vertices)
+
+
+def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All eigenvalues (ascending, negatives clipped to 0) of a symmetric sparse matrix and the
+    projections UᵀS of the signal S (N, k) on its orthonormal eigenvectors U, shape (N, k)."""
+    n = matrix.shape[0]
+    signal = np.asfortranarray(signal, dtype=np.float64)
+    if n == 1:
+        return np.zeros(1), signal.copy()
+    dense = matrix.toarray().T          # symmetric, so the transposed view is Fortran-ordered
+    diagonal, offdiagonal, rotated = _tridiagonalize(dense, signal)
+    del dense                           # the N×N array is no longer needed
+    try:
+        eigenvalues, projections = _tridiagonal_projections(diagonal, offdiagonal, rotated)
+    except np.linalg.LinAlgError:
+        eigenvalues, projections = _tridiagonal_projections_mrrr(diagonal, offdiagonal, rotated)
+    return np.maximum(eigenvalues, 0.0), projections
+
+
+def _tridiagonalize(dense: np.ndarray, signal: np.ndarray):
+    """Reduce the Fortran-ordered symmetric ``dense`` (overwritten) to tridiagonal T = QᵀAQ.
+
+    Returns (diagonal of T, off-diagonal of T, QᵀS).
+    """
+    n = dense.shape[0]
+    lwork, info = lapack.dsytrd_lwork(n, lower=1)
+    _check(info, "dsytrd_lwork")
+    reflectors, diagonal, offdiagonal, tau, info = lapack.dsytrd(
+        dense, lower=1, lwork=int(lwork), overwrite_a=1)
+    _check(info, "dsytrd")
+    rotated = signal.copy(order="F")
+    _ormtr_transpose(reflectors, tau, rotated)
+    return diagonal, offdiagonal, rotated
+
+
+def _tridiagonal_projections(diagonal, offdiagonal, rotated):
+    """Eigenvalues (ascending) of the PSD tridiagonal T and ZᵀY (Z its eigenvectors), via
+    T + sI = BBᵀ (``dpttrf``) and the bidiagonal SVD of B (``dbdsqr`` carrying Y along)."""
+    shift = _CHOLESKY_SHIFT * (np.abs(diagonal).max() + 2 * np.abs(offdiagonal).max())
+    pivots, multipliers, info = lapack.dpttrf(diagonal + shift, offdiagonal)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dpttrf failed (info={info})")
+    bidiagonal = np.sqrt(pivots)
+    subdiagonal = np.append(multipliers * bidiagonal[:-1], 0.0)
+    projections = rotated.copy(order="F")
+    info = _bdsqr_lower(bidiagonal, subdiagonal, projections)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dbdsqr failed (info={info})")
+    # Singular values come out descending; reverse to ascending eigenvalues.
+    return (bidiagonal**2 - shift)[::-1].copy(), projections[::-1].copy()
+
+
+def _tridiagonal_projections_mrrr(diagonal, offdiagonal, rotated):
+    """Same as _tridiagonal_projections with the eigenvectors formed by ``dstemr`` (N×N)."""
+    offdiagonal = np.append(offdiagonal, 0.0)     # dstemr wants length N
+    lwork, liwork, info = lapack.dstemr_lwork(diagonal, offdiagonal, 0, 0.0, 0.0, 0, 0)
+    _check(info, "dstemr_lwork")
+    m, eigenvalues, vectors, info = lapack.dstemr(
+        diagonal, offdiagonal, 0, 0.0, 0.0, 0, 0, lwork=int(lwork), liwork=int(liwork))
+    _check(info, "dstemr")
+    return eigenvalues[:m], vectors[:, :m].T @ rotated
+
+
+def _check(info: int, routine: str) -> None:
+    if info != 0:
+        raise np.linalg.LinAlgError(f"LAPACK {routine} failed (info={info})")
+
+
+# --- LAPACK routines without scipy.linalg.lapack wrappers, via scipy.linalg.cython_lapack ----
+
+_INT_P = ctypes.POINTER(ctypes.c_int)
+_PTR = ctypes.c_void_p
+_CHAR = ctypes.c_char_p
+
+
+@functools.cache
+def _cython_lapack(name: str, *argtypes):
+    """ctypes function for a routine exported by scipy.linalg.cython_lapack."""
+    capsule = cython_lapack.__pyx_capi__[name]
+    get_name = ctypes.pythonapi.PyCapsule_GetName
+    get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]
+    get_pointer = ctypes.pythonapi.PyCapsule_GetPointer
+    get_pointer.restype, get_pointer.argtypes = ctypes.c_void_p, [ctypes.py_object, ctypes.c_char_p]
+    address = get_pointer(capsule, get_name(capsule))
+    return ctypes.CFUNCTYPE(None, *argtypes)(address)
+
+
+def _int(value: int):
+    return ctypes.byref(ctypes.c_int(value))
+
+
+def _data(array: np.ndarray):
+    return array.ctypes.data_as(_PTR)
+
+
+def _ormtr_transpose(reflectors: np.ndarray, tau: np.ndarray, c: np.ndarray) -> None:
+    """C ← QᵀC in place (``dormtr``, side L, uplo L), Q from ``dsytrd``'s reflectors; C Fortran."""
+    dormtr = _cython_lapack("dormtr", _CHAR, _CHAR, _CHAR, _INT_P, _INT_P, _PTR, _INT_P, _PTR,
+                            _PTR, _INT_P, _PTR, _INT_P, _INT_P)
+    m, k = c.shape
+    assert reflectors.flags.f_contiguous and c.flags.f_contiguous and tau.flags.c_contiguous
+    info = ctypes.c_int(0)
+    query = np.empty(1)
+    args = (b"L", b"L", b"T", _int(m), _int(k), _data(reflectors), _int(m), _data(tau), _data(c), _int(m))
+    dormtr(*args, _data(query), _int(-1), ctypes.byref(info))
+    _check(info.value, "dormtr workspace query")
+    work = np.empty(max(int(query[0]), 1))
+    dormtr(*args, _data(work), _int(len(work)), ctypes.byref(info))
+    _check(info.value, "dormtr")
+
+
+def _bdsqr_lower(diagonal: np.ndarray, subdiagonal: np.ndarray, c: np.ndarray) -> int:
+    """SVD B = W Σ Pᵀ of the lower bidiagonal B (``dbdsqr``): ``diagonal`` ← σ descending,
+    C ← WᵀC (C Fortran, N×k); no singular vectors are formed. Returns LAPACK's info."""
+    dbdsqr = _cython_lapack("dbdsqr", _CHAR, _INT_P, _INT_P, _INT_P, _INT_P, _PTR, _PTR, _PTR,
+                            _INT_P, _PTR, _INT_P, _PTR, _INT_P, _PTR, _INT_P)
+    n, k = c.shape
+    assert c.flags.f_contiguous and len(diagonal) == n and len(subdiagonal) == n
+    unused = np.zeros(1)
+    work = np.empty(4 * n)
+    info = ctypes.c_int(0)
+    dbdsqr(b"L", _int(n), _int(0), _int(0), _int(k), _data(diagonal), _data(subdiagonal),
+           _data(unused), _int(1), _data(unused), _int(1), _data(c), _int(n), _data(work),
+           ctypes.byref(info))
+    return info.value

@@ -1,0 +1,136 @@
+"""On-disk cache of mesh spectra (λ, F) — never eigenvectors (SPEC §4, issue 3).
+
+Entry: ``{cache_dir}/{key}.npz`` with arrays ``eigenvalues`` and ``amplitudes``; ``key`` is the
+sha256 of a version tag, the operator, the array shapes, the vertex bytes (float64, C order) and
+the face bytes (int64, C order). Entries are written atomically (temporary file + rename), so a
+reader never sees half a file; an unreadable or inconsistent entry is recomputed and replaced.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+
+from .laplacian import OPERATORS, mesh_arrays
+from .spectrum import Spectrum, check_size, compute_spectrum
+
+CACHE_ENV = "SHAPE_GRADING_CACHE"
+# Bump when the spectrum definition or engine changes in a way that alters stored values.
+CACHE_VERSION = "saucd-spectrum-v1"
+_MEMORY_ENTRIES = 256
+
+
+def spectrum_key(vertices: np.ndarray, faces: np.ndarray, operator: str) -> str:
+    """Hex sha256 identifying (mesh content, operator, cache version)."""
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    digest = hashlib.sha256()
+    digest.update(f"{CACHE_VERSION}\0{operator}\0{vertices.shape}\0{faces.shape}\0".encode())
+    digest.update(vertices.tobytes())
+    digest.update(faces.tobytes())
+    return digest.hexdigest()
+
+
+class SpectrumCache:
+    """Spectra of meshes, kept in memory and (if ``cache_dir`` is not None) on disk.
+
+    Counters: ``hits`` (served from memory or disk), ``misses`` (computed), ``corrupt`` (disk
+    entries found unreadable or inconsistent, then recomputed and replaced; also counted as misses).
+    """
+
+    def __init__(self, cache_dir=None):
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self.hits = 0
+        self.misses = 0
+        self.corrupt = 0
+        self._memory: OrderedDict[str, Spectrum] = OrderedDict()
+
+    def path_for(self, key: str) -> Path:
+        return self.cache_dir / f"{key}.npz"
+
+    def get_or_compute(self, mesh, operator: str = "cotan", max_vertices: int | None = None) -> Spectrum:
+        """The spectrum of ``mesh`` for ``operator``, computed at most once per content."""
+        if operator not in OPERATORS:
+            raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")
+        vertices, faces = mesh_arrays(mesh)
+        check_size(len(vertices), max_vertices)
+        key = spectrum_key(vertices, faces, operator)
+        found = self._memory.get(key)
+        if found is None and self.cache_dir is not None:
+            found = self._load(key, len(vertices))
+        if found is not None:
+            self.hits += 1
+        else:
+            self.misses += 1
+            found = compute_spectrum((vertices, faces), operator, max_vertices)
+            if self.cache_dir is not None:
+                self._store(key, found)
+        self._remember(key, found)
+        return found
+
+    def _remember(self, key: str, value: Spectrum) -> None:
+        self._memory[key] = value
+        self._memory.move_to_end(key)
+        while len(self._memory) > _MEMORY_ENTRIES:
+            self._memory.popitem(last=False)
+
+    def _load(self, key: str, n_vertices: int) -> Spectrum | None:
+        """The stored spectrum, or None if absent; a bad entry counts as corrupt."""
+        path = self.path_for(key)
+        if not path.exists():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as stored:
+                eigenvalues = np.array(stored["eigenvalues"], dtype=np.float64)
+                amplitudes = np.array(stored["amplitudes"], dtype=np.float64)
+            _validate(eigenvalues, amplitudes, n_vertices)
+        except Exception:  # noqa: BLE001 - any unreadable or inconsistent file is recomputed
+            self.corrupt += 1
+            return None
+        return Spectrum(eigenvalues, amplitudes)
+
+    def _store(self, key: str, value: Spectrum) -> None:
+        """Write the entry atomically: a temporary file in the same folder, then rename."""
+        path = self.path_for(key)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{key}.", suffix=".tmp")
+        try:
+            with os.fdopen(handle, "wb") as stream:
+                np.savez(stream, eigenvalues=value.eigenvalues, amplitudes=value.amplitudes)
+                stream.flush()
+                os.fsync(stream.fileno())
+            os.replace(temporary, path)
+        except BaseException:
+            Path(temporary).unlink(missing_ok=True)
+            raise
+
+
+def _validate(eigenvalues: np.ndarray, amplitudes: np.ndarray, n_vertices: int) -> None:
+    """Raise ValueError unless the arrays form a plausible spectrum of n_vertices vertices."""
+    if eigenvalues.shape != (n_vertices,) or amplitudes.shape != (n_vertices,):
+        raise ValueError("wrong length")
+    if not (np.isfinite(eigenvalues).all() and np.isfinite(amplitudes).all()):
+        raise ValueError("non-finite values")
+    if (eigenvalues < 0).any() or (amplitudes < 0).any() or (np.diff(eigenvalues) < 0).any():
+        raise ValueError("negative or unsorted values")
+
+
+_SHARED: dict[Path, SpectrumCache] = {}
+
+
+def shared_cache(cache_dir=None) -> SpectrumCache | None:
+    """The process-wide SpectrumCache for ``cache_dir`` (else env SHAPE_GRADING_CACHE), or None
+    when neither is set — so repeated ``spectrum()`` calls share memory entries and counters."""
+    if cache_dir is None:
+        cache_dir = os.environ.get(CACHE_ENV) or None
+    if cache_dir is None:
+        return None
+    folder = Path(cache_dir).resolve()
+    if folder not in _SHARED:
+        _SHARED[folder] = SpectrumCache(folder)
+    return _SHARED[folder]
