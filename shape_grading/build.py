@@ -124,25 +124,24 @@ def _still_valid(out: Path, rec: dict | None, key: str) -> bool:
     return path.is_file() and sha256_file(path) == rec.get("sha256")
 
 
-def _run(jobs: int, calls: list[tuple], on_done, desc: str, progress: bool) -> None:
+def _run(pool: ProcessPoolExecutor | None, calls: list[tuple], on_done, desc: str, progress: bool) -> None:
     """Run ``fn(*args)`` for each ``(label, fn, args)``; ``on_done(label, result)`` as each ends."""
     bar = tqdm(total=len(calls), desc=desc, unit="mesh", file=sys.stderr, disable=not progress)
     try:
-        if jobs <= 1 or len(calls) <= 1:
+        if pool is None:
             for label, fn, args in calls:
                 on_done(label, _call(label, fn, args))
                 bar.update()
             return
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn"))
+        futures = {pool.submit(_call, label, fn, args): label for label, fn, args in calls}
         try:
-            futures = {pool.submit(_call, label, fn, args): label for label, fn, args in calls}
             for future in as_completed(futures):
                 on_done(futures[future], future.result())
                 bar.update()
         except BaseException:
-            pool.shutdown(wait=True, cancel_futures=True)  # finished work stays journaled
+            for future in futures:
+                future.cancel()  # finished work stays journaled
             raise
-        pool.shutdown()
     finally:
         bar.close()
 
@@ -186,43 +185,17 @@ def build_dataset(
         done[record["path"]] = record
         write_json(out / JOURNAL, {**journal_base, "meshes": sorted(done.values(), key=lambda r: r["path"])})
 
-    # references
-    calls, pending_refs = [], {}
-    for spec in recipe.objects:
-        rel = f"reference/{spec.name}.ply"
-        key = content_key({"source_sha256": sha256_file(spec.path), "prepare": spec.to_json(),
-                           "software": software})
-        base = {"object": spec.name, "path": rel, "key": key, "source": spec.source,
-                "prepare": spec.to_json()}
-        if _still_valid(out, previous.get(rel), key):
-            done[rel] = previous[rel]
-        else:
-            pending_refs[rel] = base
-            calls.append((rel, _make_reference, (spec, out)))
-    _run(jobs, calls, lambda rel, res: finish({**pending_refs[rel], **res}), "references", progress)
+    def run(stage: str, todo: dict[str, tuple[dict, tuple]]) -> None:
+        calls = [(rel, fn_args[0], fn_args[1:]) for rel, (_, fn_args) in todo.items()]
+        _run(pool, calls, lambda rel, res: finish({**todo[rel][0], **res}), stage, progress)
 
-    # distorted meshes
-    calls, pending = [], {}
-    for spec in recipe.objects:
-        ref_rec = done[f"reference/{spec.name}.ply"]
-        for kind in distortions.KINDS:
-            for level in distortions.LEVELS:
-                name = mesh_name(spec.name, kind, level)
-                rel = f"distorted/{name}.ply"
-                params = recipe.params[kind][level]
-                key = content_key({"name": name, "params": params, "seed": recipe.seed,
-                                   "reference_sha256": ref_rec["sha256"], "software": software})
-                base = {"name": name, "object": spec.name, "kind": kind, "level": level,
-                        "params": params, "path": rel, "key": key}
-                if _still_valid(out, previous.get(rel), key):
-                    done[rel] = previous[rel]
-                    continue
-                pending[rel] = base
-                task = {"reference": str(out / ref_rec["path"]), "out": str(out / rel), "name": name,
-                        "kind": kind, "level": level, "params": params,
-                        "seed": stream_seed(recipe.seed, name)}
-                calls.append((rel, _make_distorted, (task,)))
-    _run(jobs, calls, lambda rel, res: finish({**pending[rel], **res}), "distorted", progress)
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) if jobs > 1 else None
+    try:
+        run("references", _reference_work(out, recipe, software, previous, done))
+        run("distorted", _distorted_work(out, recipe, software, previous, done))
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
 
     info = _dataset_info(recipe, software, done)
     for warning in info["warnings"]:
@@ -230,6 +203,48 @@ def build_dataset(
     write_json(out / "dataset.json", info)
     (out / JOURNAL).unlink(missing_ok=True)
     return out
+
+
+def _reference_work(out, recipe, software, previous, done) -> dict[str, tuple[dict, tuple]]:
+    """References still to make: output path -> (record so far, (function, *args)).
+
+    Up-to-date ones from an earlier run go straight into ``done``."""
+    todo = {}
+    for spec in recipe.objects:
+        rel = f"reference/{spec.name}.ply"
+        key = content_key({"source_sha256": sha256_file(spec.path), "prepare": spec.to_json(),
+                           "software": software})
+        if _still_valid(out, previous.get(rel), key):
+            done[rel] = previous[rel]
+            continue
+        record = {"object": spec.name, "path": rel, "key": key, "source": spec.source,
+                  "prepare": spec.to_json()}
+        todo[rel] = (record, (_make_reference, spec, out))
+    return todo
+
+
+def _distorted_work(out, recipe, software, previous, done) -> dict[str, tuple[dict, tuple]]:
+    """Distorted meshes still to make, as :func:`_reference_work` (needs the references done)."""
+    todo = {}
+    for spec in recipe.objects:
+        ref = done[f"reference/{spec.name}.ply"]
+        for kind in distortions.KINDS:
+            for level in distortions.LEVELS:
+                name = mesh_name(spec.name, kind, level)
+                rel = f"distorted/{name}.ply"
+                params = recipe.params[kind][level]
+                key = content_key({"name": name, "params": params, "seed": recipe.seed,
+                                   "reference_sha256": ref["sha256"], "software": software})
+                if _still_valid(out, previous.get(rel), key):
+                    done[rel] = previous[rel]
+                    continue
+                record = {"name": name, "object": spec.name, "kind": kind, "level": level,
+                          "params": params, "path": rel, "key": key}
+                task = {"reference": str(out / ref["path"]), "out": str(out / rel), "name": name,
+                        "kind": kind, "level": level, "params": params,
+                        "seed": stream_seed(recipe.seed, name)}
+                todo[rel] = (record, (_make_distorted, task))
+    return todo
 
 
 def _dataset_info(recipe: Recipe, software: dict, done: dict[str, dict]) -> dict:
