@@ -1,5 +1,7 @@
 """Where the work runs: a ``concurrent.futures.Executor`` on a local process pool or on Dask.
 
+- ``local`` with ``jobs=1``: the tasks run one after another in this process (no worker to spawn;
+  BLAS keeps all its threads).
 - ``local``: a ``ProcessPoolExecutor`` with the ``spawn`` start method. The machine's cores are
   divided between the workers: each worker's BLAS/OpenMP pools get ``cores // jobs`` threads
   (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` are set in the environment
@@ -13,7 +15,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Iterator
 
 from .errors import ShapeGradingError
@@ -56,9 +58,24 @@ def _worker_environment(threads: int) -> Iterator[None]:
                 os.environ[var] = value
 
 
+class InlineExecutor(Executor):
+    """Runs each submitted call at once in the calling process; returns a finished Future."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # delivered through the future, like a pool would
+            future.set_exception(exc)
+        return future
+
+
 @contextlib.contextmanager
 def local_executor(jobs: int | None = None) -> Iterator[Executor]:
     jobs = jobs or default_jobs()
+    if jobs == 1:
+        yield InlineExecutor()
+        return
     threads = max(1, default_jobs() // jobs)
     with _worker_environment(threads):
         pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),

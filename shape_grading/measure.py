@@ -1,0 +1,397 @@
+"""``shape-grading measure``: every metric for every distorted mesh against its reference.
+
+Outputs (default folder ``DATASET/measure/``; ``--out FILE`` names the metrics CSV and the other
+files go beside it):
+
+- ``metrics.csv`` / ``metrics.parquet``: one row per cell, columns ``object, kind, level, metric,
+  value, seconds, error``, sorted by (object, kind, level, metric). ``error`` is ``""`` when the
+  value is fine; otherwise ``value`` is NaN and ``error`` holds the message — ``"unavailable: ..."``
+  for a metric that cannot run here (ssfid without its weights), which is not a failure.
+  ``seconds`` is the cell's wall time in its worker, including preparation shared with later
+  cells of the same mesh (surface samples and KD-trees are built by the first distance metric,
+  the mesh's spectrum by the first SAUCD metric).
+- ``knot_masses.csv`` / ``.parquet``: the 20 SAUCD knot masses B_k (SPEC §4.8) of every mesh,
+  columns ``object, kind, level, k, value``.
+- ``measure.json``: the metrics and their direction, the settings each metric's values depend on,
+  the SAUCD weights used (``"all ones"`` when none), software versions, elapsed seconds.
+
+Resumable: cells already in the table without an error, computed with the same settings, are
+kept and not recomputed. The tables are rewritten atomically every few seconds and at the end, so
+a killed run loses at most the last few seconds of work. Exit status 1 if any cell failed (an
+unavailable metric does not count), else 0.
+
+Each reference's SAUCD spectra (cotan and topology) are computed once per run, in one task per
+reference; the small (λ, F) arrays are passed to every task of that object's distorted meshes.
+The spectrum disk cache (``DATASET/cache/spectra``, env ``SHAPE_GRADING_CACHE``) keeps them
+across runs.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import platform
+import sys
+import time
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from .dataset import Dataset, MeshRecord
+from .errors import ShapeGradingError
+from .executors import EXECUTORS, default_jobs, make_executor
+from .fileio import atomic_path, sha256_file, write_json
+
+log = logging.getLogger(__name__)
+
+COLUMNS = ["object", "kind", "level", "metric", "value", "seconds", "error"]
+KNOT_COLUMNS = ["object", "kind", "level", "k", "value"]
+SAUCD_OPERATORS = {"saucd": "cotan", "saucd_topo": "topology", "saucd_weighted": "cotan"}
+UNAVAILABLE = "unavailable:"
+DEFAULT_SAMPLES = 30_000
+DEFAULT_SEED = 0
+CACHE_ENV = "SHAPE_GRADING_CACHE"
+N_KNOTS = 20  # SPEC §4.8
+_WRITE_EVERY = 2.0  # seconds between table rewrites
+
+
+def parse_metrics(spec) -> list[str]:
+    """``"all"`` or ``"a,b"`` (or a list) → registry names in registry order, validated."""
+    import metrics
+
+    if spec is None or spec == "all":
+        return list(metrics.METRICS)
+    names = [n.strip() for n in spec.split(",")] if isinstance(spec, str) else list(spec)
+    for name in names:
+        try:
+            metrics.get(name)
+        except metrics.UnknownMetric as exc:
+            raise ShapeGradingError(f"--metrics: {exc}") from None
+    return [n for n in metrics.METRICS if n in names]
+
+
+@dataclass
+class MeshTask:
+    """One distorted mesh: the metrics still to compute and everything the worker needs."""
+
+    record: MeshRecord
+    reference_path: Path
+    metrics: list[str]
+    options: dict  # metric name -> keyword options
+    knots: bool  # compute the knot masses
+    cache_dir: Path
+    reference_spectra: dict = field(default_factory=dict)  # operator -> Spectrum or error str
+
+
+def _error_text(exc: BaseException) -> str:
+    import metrics
+
+    if isinstance(exc, metrics.MetricUnavailable):
+        return f"{UNAVAILABLE} {exc}"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
+def reference_spectra(path: Path, operators: list[str], cache_dir: Path) -> dict:
+    """Worker task: the reference's spectrum for each operator (an error string where it failed)."""
+    import metrics
+
+    from .meshio import load_mesh
+
+    try:
+        mesh = load_mesh(path)
+    except Exception as exc:
+        return {op: f"reference {path.name}: {_error_text(exc)}" for op in operators}
+    cache = metrics.SpectrumCache(cache_dir)
+    out = {}
+    for op in operators:
+        try:
+            out[op] = cache.get_or_compute(mesh, op)
+        except Exception as exc:
+            out[op] = f"reference {op} spectrum: {_error_text(exc)}"
+    return out
+
+
+def measure_mesh(task: MeshTask) -> tuple[list[dict], list[float] | None]:
+    """Worker task: the cells of one distorted mesh, and its 20 knot masses (or None)."""
+    import metrics
+
+    from .meshio import load_mesh
+
+    rec = task.record
+    key = {"object": rec.object, "kind": rec.kind, "level": rec.level}
+    try:
+        test, reference = load_mesh(rec.path), load_mesh(task.reference_path)
+    except Exception as exc:
+        text = _error_text(exc)
+        return [dict(key, metric=m, value=np.nan, seconds=0.0, error=text)
+                for m in task.metrics], None
+    test_spectra: dict = {}
+
+    def spectra(op):
+        ref = task.reference_spectra.get(op)
+        if isinstance(ref, str):
+            raise RuntimeError(ref)
+        if op not in test_spectra:
+            test_spectra[op] = metrics.SpectrumCache(task.cache_dir).get_or_compute(test, op)
+        return test_spectra[op], ref
+
+    rows = []
+    for name in task.metrics:
+        metric = metrics.get(name)
+        options = dict(task.options.get(name, {}))
+        start = time.perf_counter()
+        try:
+            if name in SAUCD_OPERATORS:
+                options["test_spectrum"], options["reference_spectrum"] = spectra(
+                    SAUCD_OPERATORS[name])
+            value, error = metric(test, reference, **options), ""
+        except Exception as exc:
+            value, error = np.nan, _error_text(exc)
+        rows.append(dict(key, metric=name, value=value, seconds=time.perf_counter() - start,
+                         error=error))
+    knots = None
+    if task.knots:
+        try:
+            knots = [float(b) for b in metrics.knot_masses(*spectra("cotan"))]
+        except Exception as exc:
+            log.warning("%s: no knot masses (%s)", rec.name, _error_text(exc))
+    return rows, knots
+
+
+def _fingerprint(path) -> str | None:
+    return None if path is None else f"sha256:{sha256_file(path)}"
+
+
+def _read_table(path: Path, columns: list[str]) -> pd.DataFrame:
+    if path.is_file():
+        try:
+            table = pd.read_parquet(path)
+            if list(table.columns) == columns:
+                return table
+        except Exception as exc:
+            log.warning("%s: ignoring unreadable previous table (%s)", path, exc)
+    return pd.DataFrame(columns=columns)
+
+
+def _frame(rows: list[dict], columns: list[str], sort: list[str]) -> pd.DataFrame:
+    table = pd.DataFrame(rows, columns=columns)
+    types = {"object": str, "kind": str, "level": "int64", "metric": str, "value": "float64",
+             "seconds": "float64", "error": str, "k": "int64"}
+    table = table.astype({c: types[c] for c in columns})
+    return table.sort_values(sort, kind="mergesort").reset_index(drop=True)
+
+
+def _write_table(table: pd.DataFrame, csv: Path) -> None:
+    with atomic_path(csv) as tmp:
+        table.to_csv(tmp, index=False)
+    with atomic_path(csv.with_suffix(".parquet")) as tmp:
+        table.to_parquet(tmp, index=False)
+
+
+def _versions() -> dict:
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for dist in ["shape-grading", "numpy", "scipy", "trimesh", "pandas", "torch", "distributed"]:
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", scheduler=None,
+            saucd_weights=None, ssfid_weights=None, samples=DEFAULT_SAMPLES, seed=DEFAULT_SEED,
+            cache_dir=None, progress=True) -> Path:
+    """Measure a dataset folder; returns the path of the metrics CSV (see module docstring)."""
+    import metrics as metric_lib
+
+    started = time.perf_counter()
+    dataset = Dataset(dataset_dir)
+    names = parse_metrics(metrics)
+    if executor not in EXECUTORS:
+        raise ShapeGradingError(f"unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
+    csv = Path(out) if out else dataset.root / "measure" / "metrics.csv"
+    knots_csv = csv.parent / "knot_masses.csv"
+    info_path = csv.parent / "measure.json"
+    cache_dir = Path(cache_dir or os.environ.get(CACHE_ENV) or dataset.root / "cache" / "spectra")
+
+    weights = None
+    if saucd_weights is not None:
+        if not Path(saucd_weights).is_file():
+            raise ShapeGradingError(f"{saucd_weights}: SAUCD weights file not found")
+        try:
+            weights = np.asarray(metric_lib.load_weights(saucd_weights), dtype=np.float64)
+        except Exception as exc:
+            raise ShapeGradingError(f"{saucd_weights}: not a weights file ({exc})") from None
+    ssfid_weights = ssfid_weights or os.environ.get("SHAPE_GRADING_SSFID_WEIGHTS") or None
+    options = {"chamfer": {"samples": samples, "seed": seed},
+               "ssfid": {} if ssfid_weights is None else {"weights": str(ssfid_weights)},
+               "saucd_weighted": {} if weights is None else {"weights": weights}}
+    for name in ("fscore", "uhd", "hausdorff"):
+        options[name] = options["chamfer"]
+    options = {n: options.get(n, {}) for n in names}
+    settings = {n: {k: v for k, v in options[n].items() if k != "weights"} for n in names}
+    if "ssfid" in settings:
+        settings["ssfid"]["weights"] = _fingerprint(ssfid_weights)
+    if "saucd_weighted" in settings:
+        settings["saucd_weighted"]["weights"] = _fingerprint(saucd_weights)
+
+    # resume: keep finished cells whose settings match
+    previous = json.loads(info_path.read_text()) if info_path.is_file() else {}
+    same = {n for n in names if previous.get("settings", {}).get(n) == settings[n]}
+    old = _read_table(csv.with_suffix(".parquet"), COLUMNS)
+    old = old[old["metric"].isin(same) & (old["error"] == "")]
+    cells = {(r.object, r.kind, int(r.level), r.metric): r._asdict()
+             for r in old.itertuples(index=False)}
+    old_knots = _read_table(knots_csv.with_suffix(".parquet"), KNOT_COLUMNS)
+    knot_rows = {}
+    for (o, k, lv), group in old_knots.groupby(["object", "kind", "level"]):
+        if len(group) == N_KNOTS:
+            knot_rows[(o, k, int(lv))] = group.sort_values("k")["value"].tolist()
+    want_knots = any(n in SAUCD_OPERATORS for n in names)
+
+    tasks = []
+    for rec in dataset.meshes:
+        todo = [n for n in names if (rec.object, rec.kind, rec.level, n) not in cells]
+        knots = want_knots and (rec.object, rec.kind, rec.level) not in knot_rows
+        if todo or knots:
+            tasks.append(MeshTask(rec, dataset.reference_path(rec.object), todo,
+                                  {n: options[n] for n in todo}, knots, cache_dir))
+    operators = {}  # object -> operators its tasks need
+    for task in tasks:
+        ops = {SAUCD_OPERATORS[n] for n in task.metrics if n in SAUCD_OPERATORS}
+        ops |= {"cotan"} if task.knots else set()
+        operators.setdefault(task.record.object, set()).update(ops)
+
+    def tables():
+        table = _frame(list(cells.values()), COLUMNS, ["object", "kind", "level", "metric"])
+        knot_table = _frame([{"object": o, "kind": k, "level": lv, "k": i, "value": b}
+                             for (o, k, lv), bs in knot_rows.items() for i, b in enumerate(bs)],
+                            KNOT_COLUMNS, ["object", "kind", "level", "k"])
+        return table, knot_table
+
+    def write(complete: bool):
+        table, knot_table = tables()
+        _write_table(table, csv)
+        _write_table(knot_table, knots_csv)
+        errors = table["error"]
+        write_json(info_path, {
+            "format": "shape-grading-measure/1",
+            "dataset": str(dataset.root),
+            "complete": complete,
+            "metrics": {n: {"lower_is_better": metric_lib.get(n).lower_is_better,
+                            "description": metric_lib.get(n).description} for n in names},
+            "settings": settings,
+            "saucd_weights": str(saucd_weights) if saucd_weights is not None else "all ones",
+            "ssfid_weights": str(ssfid_weights) if ssfid_weights is not None else None,
+            "spectrum_cache": str(cache_dir),
+            "executor": executor,
+            "jobs": jobs or default_jobs(),
+            "cells": int(len(table)),
+            "failed_cells": int(((errors != "") & ~errors.str.startswith(UNAVAILABLE)).sum()),
+            "unavailable_cells": int(errors.str.startswith(UNAVAILABLE).sum()),
+            "elapsed_seconds": round(time.perf_counter() - started, 3),
+            "versions": _versions(),
+        })
+
+    if tasks:
+        bar = tqdm(total=len(tasks), desc="measure", unit="mesh", disable=not progress,
+                   file=sys.stderr)
+        last_write = time.perf_counter()
+        try:
+            with make_executor(executor, jobs, scheduler) as pool:
+                # at most `limit` tasks in flight (the local pool and the in-process runner would
+                # otherwise take every task at once); Dask schedules the whole run itself
+                limit = len(tasks) if executor == "dask" else 2 * (jobs or default_jobs())
+                waiting = {}  # object -> its mesh tasks, until its reference spectra arrive
+                ready = deque()
+                for task in tasks:
+                    if operators[task.record.object]:
+                        waiting.setdefault(task.record.object, []).append(task)
+                    else:
+                        ready.append(task)
+                running = {pool.submit(reference_spectra, dataset.reference_path(obj),
+                                       sorted(operators[obj]), cache_dir): obj for obj in waiting}
+                while running or ready:
+                    while ready and len(running) - len(waiting) < limit:  # mesh tasks in flight
+                        task = ready.popleft()
+                        running[pool.submit(measure_mesh, task)] = task
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        item = running.pop(future)
+                        if isinstance(item, str):  # an object's reference spectra
+                            try:
+                                spectra = future.result()
+                            except Exception as exc:
+                                spectra = {op: f"reference spectra: {_error_text(exc)}"
+                                           for op in operators[item]}
+                            for task in waiting[item]:
+                                task.reference_spectra = spectra
+                            ready.extend(waiting.pop(item))
+                            continue
+                        rec = item.record
+                        try:
+                            rows, knots = future.result()
+                        except Exception as exc:  # the worker itself died or could not unpickle
+                            rows = [{"object": rec.object, "kind": rec.kind, "level": rec.level,
+                                     "metric": n, "value": np.nan, "seconds": 0.0,
+                                     "error": f"worker: {_error_text(exc)}"} for n in item.metrics]
+                            knots = None
+                        for row in rows:
+                            cells[(rec.object, rec.kind, rec.level, row["metric"])] = row
+                        if knots is not None:
+                            knot_rows[(rec.object, rec.kind, rec.level)] = knots
+                        bar.update(1)
+                    if time.perf_counter() - last_write > _WRITE_EVERY:
+                        write(complete=False)
+                        last_write = time.perf_counter()
+        except BaseException:  # interrupted: keep what is finished
+            write(complete=False)
+            raise
+        finally:
+            bar.close()
+    write(complete=True)
+    return csv
+
+
+def failed_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """Rows whose error is a failure (not empty and not "unavailable: ...")."""
+    errors = table["error"].fillna("")
+    return table[(errors != "") & ~errors.str.startswith(UNAVAILABLE)]
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--dataset", required=True, help="dataset folder (with dataset.json)")
+    parser.add_argument("--metrics", default="all", help="'all' or a comma-separated list")
+    parser.add_argument("--out", help="metrics CSV path (default DATASET/measure/metrics.csv)")
+    parser.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
+    parser.add_argument("--executor", choices=EXECUTORS, default="local")
+    parser.add_argument("--scheduler", help="Dask scheduler address tcp://host:port (--executor dask)")
+    parser.add_argument("--saucd-weights", help="weights JSON for saucd_weighted (default all ones)")
+    parser.add_argument("--ssfid-weights",
+                        help="Clsshapenet_128.pth for ssfid (or env SHAPE_GRADING_SSFID_WEIGHTS)")
+    parser.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
+                        help="surface samples per mesh for the distance metrics")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="sampling seed")
+
+
+def main(args) -> int:
+    if args.jobs is not None and args.jobs < 1:
+        raise ShapeGradingError("--jobs must be at least 1")
+    csv = measure(args.dataset, metrics=args.metrics, out=args.out, jobs=args.jobs,
+                  executor=args.executor, scheduler=args.scheduler,
+                  saucd_weights=args.saucd_weights, ssfid_weights=args.ssfid_weights,
+                  samples=args.samples, seed=args.seed)
+    table = pd.read_parquet(csv.with_suffix(".parquet"))
+    failed = failed_cells(table)
+    unavailable = table["error"].str.startswith(UNAVAILABLE).sum()
+    print(f"{csv}: {len(table)} cells, {len(failed)} failed, {unavailable} unavailable")
+    for row in failed.head(10).itertuples(index=False):
+        print(f"  {row.object}_{row.kind}_{row.level} {row.metric}: {row.error}", file=sys.stderr)
+    return 1 if len(failed) else 0

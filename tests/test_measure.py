@@ -1,0 +1,134 @@
+"""``shape-grading measure``: tidy table, knot masses, resume, failures, local vs Dask."""
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import metrics
+from shape_grading import cli
+from shape_grading.errors import ShapeGradingError
+from shape_grading.executors import make_executor
+from shape_grading.measure import COLUMNS, KNOT_COLUMNS, measure
+
+FAST = "chamfer,fscore,iou,uhd,hausdorff,saucd,saucd_topo"
+
+
+def small_copy(dataset, dest, meshes=3):
+    """A dataset folder with the first object's reference and its first ``meshes`` meshes."""
+    info = json.loads((dataset / "dataset.json").read_text())
+    obj = next(iter(info["objects"]))
+    info["objects"] = {obj: info["objects"][obj]}
+    info["meshes"] = [m for m in info["meshes"] if m["object"] == obj][:meshes]
+    for rel in [info["objects"][obj]["path"]] + [m["path"] for m in info["meshes"]]:
+        (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(dataset / rel, dest / rel)
+    (dest / "dataset.json").write_text(json.dumps(info))
+    return dest
+
+
+@pytest.mark.slow
+def test_measure_all_metrics_on_quick_dataset(quick_dataset, tmp_path, monkeypatch, capsys):
+    """Every metric × every mesh; only ssfid is unavailable (no weights), exit status 0."""
+    monkeypatch.delenv("SHAPE_GRADING_SSFID_WEIGHTS", raising=False)
+    out = tmp_path / "m" / "metrics.csv"
+    status = cli.main(["measure", "--dataset", str(quick_dataset), "--out", str(out),
+                       "--jobs", "2", "--samples", "5000"])
+    assert status == 0
+    table = pd.read_csv(out, keep_default_na=False, na_values={"value": [""]})
+    assert list(table.columns) == COLUMNS
+    assert len(table) == 2 * 28 * len(metrics.METRICS)
+    assert table.equals(table.sort_values(["object", "kind", "level", "metric"]).reset_index(drop=True))
+    parquet = pd.read_parquet(out.with_suffix(".parquet"))
+    assert np.array_equal(parquet["value"], table["value"], equal_nan=True)
+    bad = table[table["error"] != ""]
+    assert set(bad["metric"]) == {"ssfid"} and len(bad) == 56
+    assert bad["error"].str.startswith("unavailable:").all() and bad["value"].isna().all()
+    good = table[table["error"] == ""]
+    assert np.isfinite(good["value"]).all()
+    # the weighted SAUCD with all-ones weights is plain SAUCD, and the file says so
+    pivot = good.pivot_table(index=["object", "kind", "level"], columns="metric", values="value")
+    assert np.allclose(pivot["saucd_weighted"], pivot["saucd"], rtol=1e-9)
+    info = json.loads((out.parent / "measure.json").read_text())
+    assert info["saucd_weights"] == "all ones" and info["complete"] is True
+    assert info["metrics"]["iou"]["lower_is_better"] is False
+    assert info["failed_cells"] == 0 and info["unavailable_cells"] == 56
+    knots = pd.read_csv(out.parent / "knot_masses.csv")
+    assert list(knots.columns) == KNOT_COLUMNS and len(knots) == 2 * 28 * 20
+    # plain SAUCD = sum of the knot masses (all-ones weights, SPEC §4.8)
+    sums = knots.groupby(["object", "kind", "level"])["value"].sum()
+    assert np.allclose(sums.to_numpy(), pivot["saucd"].to_numpy(), rtol=1e-9)
+    assert "0 failed, 56 unavailable" in capsys.readouterr().out
+    assert (quick_dataset / "cache" / "spectra").is_dir()  # default spectrum cache was used
+
+
+@pytest.mark.slow
+def test_local_and_dask_give_the_same_table(quick_dataset, tmp_path):
+    """The same table (values equal) from the local pool and a two-worker Dask LocalCluster."""
+    tables = {}
+    for executor in ("local", "dask"):
+        csv = measure(quick_dataset, metrics=FAST, out=tmp_path / executor / "metrics.csv",
+                      jobs=2, executor=executor, samples=3000, progress=False,
+                      cache_dir=tmp_path / executor / "spectra")  # each run computes its spectra
+        tables[executor] = pd.read_parquet(csv.with_suffix(".parquet"))
+    local, dask = tables["local"], tables["dask"]
+    assert len(local) == 2 * 28 * 7 and (local["error"] == "").all()
+    key = ["object", "kind", "level", "metric"]
+    assert local[key].equals(dask[key])
+    assert np.array_equal(local["value"].to_numpy(), dask["value"].to_numpy())
+    knots = [pd.read_parquet(tmp_path / e / "knot_masses.parquet") for e in ("local", "dask")]
+    assert knots[0].equals(knots[1])
+
+
+def test_resume_keeps_finished_cells_and_recomputes_the_rest(quick_dataset, tmp_path):
+    data = small_copy(quick_dataset, tmp_path / "data")
+    csv = measure(data, metrics="chamfer,hausdorff", jobs=1, samples=2000, progress=False)
+    full = pd.read_parquet(csv.with_suffix(".parquet"))
+    assert len(full) == 6
+    # a killed run: the table holds only some cells, one of them failed
+    partial = full.iloc[:3].copy()
+    partial.loc[partial.index[2], ["value", "error"]] = [np.nan, "RuntimeError: boom"]
+    partial.to_parquet(csv.with_suffix(".parquet"), index=False)
+    measure(data, metrics="chamfer,hausdorff", jobs=1, samples=2000, progress=False)
+    again = pd.read_parquet(csv.with_suffix(".parquet"))
+    assert (again["error"] == "").all()
+    assert again["value"].equals(full["value"])  # deterministic recomputation
+    kept = again.iloc[:2]
+    assert kept["seconds"].equals(full["seconds"].iloc[:2])  # not recomputed
+    # other settings (sample count): nothing is reused
+    measure(data, metrics="chamfer,hausdorff", jobs=1, samples=1000, progress=False)
+    changed = pd.read_parquet(csv.with_suffix(".parquet"))
+    assert not np.array_equal(changed["value"], full["value"])
+
+
+def test_failed_cell_is_recorded_and_others_run(quick_dataset, tmp_path, capsys):
+    data = small_copy(quick_dataset, tmp_path / "data")
+    info = json.loads((data / "dataset.json").read_text())
+    broken = data / info["meshes"][1]["path"]
+    broken.write_bytes(b"ply\nnot really\n")
+    out = tmp_path / "out" / "metrics.csv"
+    status = cli.main(["measure", "--dataset", str(data), "--metrics", "chamfer,iou",
+                       "--out", str(out), "--jobs", "1", "--samples", "2000"])
+    assert status == 1
+    table = pd.read_csv(out, keep_default_na=False, na_values={"value": [""]})
+    failed = table[table["error"] != ""]
+    assert len(failed) == 2 and broken.name in failed["error"].iloc[0]
+    assert failed["value"].isna().all()
+    assert np.isfinite(table[table["error"] == ""]["value"]).all() and len(table) == 6
+    assert "2 failed" in capsys.readouterr().out
+
+
+def test_unknown_metric_suggests_a_name(quick_dataset):
+    with pytest.raises(ShapeGradingError, match="did you mean 'hausdorff'"):
+        measure(quick_dataset, metrics="chamfer,hausdorf")
+
+
+def test_local_workers_get_a_share_of_the_blas_threads():
+    import os
+
+    before = os.environ.get("OMP_NUM_THREADS")
+    with make_executor("local", jobs=2) as pool:
+        value = pool.submit(os.getenv, "OMP_NUM_THREADS").result()
+    assert value == str(max(1, len(os.sched_getaffinity(0)) // 2))
+    assert os.environ.get("OMP_NUM_THREADS") == before  # the parent's environment is restored
