@@ -8,8 +8,9 @@
   derived per session from random answering: the ``AUTO_QUANTILE`` (1 %) quantile of the error
   that ``RANDOM_SESSIONS`` simulated sessions with coin-flip choices would have against the same
   consensus. So a subject answering at random passes with probability about 1 %, while a
-  subject who is merely noisy but informative lies far below the random errors. An object with a
-  single session cannot be screened: that session is kept and marked unscreened.
+  subject who is merely noisy but informative lies far below the random errors. An object with
+  fewer than ``MIN_SCREENED`` (3) sessions cannot be screened (with two, both errors are equal):
+  its sessions are kept and marked unscreened.
 - ``miu``: mean points over the accepted sessions; ``std``: their sample standard deviation
   (ddof = 1, NaN for one session); ``n_sessions``: their number.
 - ``bt``: Bradley–Terry log-strength (mean 0 per object) fitted by ``choix.ilsr_pairwise_dense`` with
@@ -38,6 +39,7 @@ from .store import JudgmentStore
 from .tournament import SwissTournament
 
 AUTO_QUANTILE = 0.01
+MIN_SCREENED = 3  # with two sessions the errors are equal: no telling which one is off
 RANDOM_SESSIONS = 1000
 BT_ALPHA = 0.01
 BOOTSTRAP = 200
@@ -62,9 +64,10 @@ def _object_seed(seed: int, obj: str) -> list[int]:
 
 # ---- screening --------------------------------------------------------------------------
 def screening_errors(points: np.ndarray) -> np.ndarray:
-    """Per session (row): mean squared difference to the mean of the other rows (NaN if alone)."""
+    """Per session (row): mean squared difference to the mean of the other rows
+    (NaN for all when there are fewer than MIN_SCREENED rows)."""
     n = len(points)
-    if n < 2:
+    if n < MIN_SCREENED:
         return np.full(n, np.nan)
     others = (points.sum(axis=0, keepdims=True) - points) / (n - 1)
     return ((points - others) ** 2).mean(axis=1)
@@ -87,7 +90,7 @@ def random_sessions(n_meshes: int, rounds: int, reps: int, seed: int) -> np.ndar
 def auto_thresholds(points: np.ndarray, null: np.ndarray, quantile: float = AUTO_QUANTILE) -> np.ndarray:
     """Per session: the ``quantile`` of random sessions' errors against its leave-one-out consensus."""
     n = len(points)
-    if n < 2:
+    if n < MIN_SCREENED:
         return np.full(n, np.nan)
     others = (points.sum(axis=0, keepdims=True) - points) / (n - 1)          # n × m
     errors = ((null[None, :, :] - others[:, None, :]) ** 2).mean(axis=2)     # n × reps
@@ -181,7 +184,7 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
             thresholds = np.full(len(group), float(max_error))
         else:
             key = (len(meshes), group[0]["rounds"])
-            if key not in nulls and len(group) > 1:
+            if key not in nulls and len(group) >= MIN_SCREENED:
                 nulls[key] = random_sessions(*key, RANDOM_SESSIONS, seed)
             thresholds = auto_thresholds(points, nulls.get(key))
         accepted = ~(errors > thresholds)  # NaN error (lone session) → accepted, unscreened
@@ -194,6 +197,11 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
         kept = [s for s, ok in zip(group, accepted) if ok]
         kept_points = points[accepted]
         observers = "simulated observers" if any(s["simulated"] for s in kept) else "human"
+        objects_info[obj] = {"observers": observers, "sessions_accepted": len(kept),
+                             "sessions_rejected": int((~accepted).sum()),
+                             "sessions_with_choices": 0}
+        if not kept:  # every session screened out: no scores for this object
+            continue
         index = {m: i for i, m in enumerate(meshes)}
         played = [s for s in kept if not s["imported"]]
         wins = np.zeros((len(played), len(meshes), len(meshes)))
@@ -208,9 +216,7 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
             kind, level = split_mesh_name(obj, m)
             rows.append((obj, kind, level, kept_points[:, i].mean(), std[i], len(kept), observers,
                          bt[i], low[i], high[i]))
-        objects_info[obj] = {"observers": observers, "sessions_accepted": len(kept),
-                             "sessions_rejected": int((~accepted).sum()),
-                             "sessions_with_choices": len(played)}
+        objects_info[obj]["sessions_with_choices"] = len(played)
     table = pd.DataFrame(rows, columns=COLUMNS)
     return Scores(table, _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions,
                                   status, per_session, objects_info), verdicts)
