@@ -176,6 +176,8 @@ def build_dataset(
         raise ManifestError(f"--jobs must be at least 1, got {jobs}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    for stale in [*out.glob("reference/.*.tmp"), *out.glob("distorted/.*.tmp"), *out.glob(".*.tmp")]:
+        stale.unlink()  # temporaries of a killed run (files are renamed into place when complete)
     software = software_versions()
     previous = _previous_records(out)
     done: dict[str, dict] = {}  # output path -> record, for everything finished

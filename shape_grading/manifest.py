@@ -158,7 +158,7 @@ class _Checker:
             out[kind] = dict(sorted(parsed.items()))
         return out
 
-    def object_entry(self, name: str, value, where: str, partial: bool) -> dict:
+    def object_entry(self, value, where: str, partial: bool) -> dict:
         value = self.mapping(value, where)
         unknown = sorted(set(map(str, value)) - OBJECT_KEYS)
         if unknown:
@@ -195,7 +195,7 @@ def _level(key) -> int | None:
     return None
 
 
-def check_object_name(name: str, where: str, check: _Checker) -> None:
+def _check_object_name(name: str, where: str, check: _Checker) -> None:
     if not isinstance(name, str) or not NAME_PATTERN.match(name):
         check.fail(where, f"object name {name!r} must be letters, digits and '-' (no '_', it separates name parts)")
 
@@ -223,8 +223,8 @@ def load_manifest(path: str | Path | None = None) -> tuple[Path, dict]:
     kinds = check.kinds(doc["kinds"], "kinds", partial=False)
     objects = {}
     for name, entry in check.mapping(doc["objects"], "objects").items():
-        check_object_name(name, f"objects.{name}", check)
-        objects[name] = check.object_entry(name, entry, f"objects.{name}", partial=False)
+        _check_object_name(name, f"objects.{name}", check)
+        objects[name] = check.object_entry(entry, f"objects.{name}", partial=False)
     profiles = {}
     for name, entry in check.mapping(doc["profiles"], "profiles").items():
         where = f"profiles.{name}"
@@ -248,7 +248,7 @@ def load_manifest(path: str | Path | None = None) -> tuple[Path, dict]:
         for obj, o_entry in check.mapping(overrides.get("objects") or {}, f"{where}.overrides.objects").items():
             if obj not in objects:
                 check.fail(f"{where}.overrides.objects.{obj}", "unknown object")
-            o_objects[obj] = check.object_entry(obj, o_entry, f"{where}.overrides.objects.{obj}", partial=True)
+            o_objects[obj] = check.object_entry(o_entry, f"{where}.overrides.objects.{obj}", partial=True)
         o_kinds = check.kinds(overrides.get("kinds") or {}, f"{where}.overrides.kinds", partial=True)
         profiles[name] = {"objects": list(names), "overrides": {"objects": o_objects, "kinds": o_kinds}}
     return path, {"seed": seed, "kinds": kinds, "objects": objects, "profiles": profiles}

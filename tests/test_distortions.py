@@ -1,4 +1,7 @@
 """Each distortion's defining property at every level of the manifest, plus determinism."""
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -260,3 +263,10 @@ def test_apply_rejects_bad_calls(tiny_mesh):
 def test_poisson_with_too_few_samples_says_so():
     with pytest.raises(ValueError, match="too few samples"):
         distortions.apply(trimesh.creation.icosphere(1), "poissonReconNoise", 4, 0, {"s": 0.2, "depth": 6})
+
+
+def test_distortions_is_a_pure_library():
+    code = ("import sys, distortions, distortions.resample, distortions.sampling; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('shape_grading', 'metrics')]; "
+            "assert not bad, bad")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
