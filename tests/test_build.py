@@ -5,17 +5,18 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import trimesh
 import yaml
 
 import distortions
 from shape_grading import build as build_module
-from shape_grading.build import JOURNAL, build_dataset, stream_seed
+from shape_grading.build import JOURNAL, build_dataset, prepare_reference, stream_seed
 from shape_grading.cli import main as cli_main
 from shape_grading.dataset import Dataset, mesh_name
 from shape_grading.fileio import sha256_file
-from shape_grading.manifest import default_manifest_path
+from shape_grading.manifest import ObjectSpec, default_manifest_path
 from shape_grading.meshio import MeshError, load_mesh
 
 
@@ -165,3 +166,18 @@ def test_bad_mesh_file_raises_mesh_error(tmp_path):
     with pytest.raises(MeshError, match="nan.obj.*non-finite"):
         build_dataset(tmp_path / "out", profile="quick", objects=[], extra_meshes={"nan": bad},
                       progress=False)
+
+
+def test_reference_preparation_component_subdivide_decimate(tmp_path):
+    big = trimesh.creation.icosphere(subdivisions=2, radius=2.0)  # 320 faces
+    small = trimesh.creation.icosphere(subdivisions=1, radius=0.5)  # 80 faces
+    small.vertices += [10.0, 0, 0]
+    src = tmp_path / "two.obj"
+    trimesh.util.concatenate([small, big]).export(src)
+    spec = ObjectSpec("two", "two.obj", src, faces=1000, subdivide=1, component="largest")
+    mesh, decimated = prepare_reference(spec)
+    # largest component (320 faces) -> one midpoint subdivision (1280) -> decimated to 1000
+    assert decimated and len(mesh.faces) == 1000 and mesh.is_watertight
+    assert np.linalg.norm(mesh.vertices, axis=1).max() < 2.1  # the small sphere (at x=10) is gone
+    as_is = prepare_reference(ObjectSpec("two", "two.obj", src, faces=None))
+    assert as_is[1] is False and len(as_is[0].faces) == 400
