@@ -212,6 +212,33 @@ def test_rejections_leave_the_database_unchanged(client, db):
     assert n_judgments(db) == 1
 
 
+def test_a_judgment_sent_many_times_at_once_counts_once(client, db):
+    token, state = new_subject(client)
+    s = state["session"]
+    body = {"session": s["id"], "round": 1, "pair": [s["left"], s["right"]], "winner": s["right"]}
+    barrier = threading.Barrier(6)
+    codes = []
+
+    def send():
+        barrier.wait()
+        codes.append(post(client, token, body).status_code)
+
+    threads = [threading.Thread(target=send) for _ in range(6)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert sorted(codes) == [200] + [409] * 5
+    assert n_judgments(db) == 1
+
+
+def test_a_resumed_session_keeps_its_render_style(dataset, db):
+    token, state = new_subject(TestClient(create_app(dataset, db, render="specular")))
+    again = TestClient(create_app(dataset, db, render="diffuse"))
+    resumed = again.get("/api/state", headers=bearer(token)).json()
+    assert resumed["render"] == "diffuse" and resumed["session"]["render"] == "specular"
+
+
 def test_finished_session_accepts_nothing(client, db):
     token, state = new_subject(client)
     for _ in range(84):
@@ -403,6 +430,7 @@ def test_page_and_static_files_are_served(client):
         r = client.get(f"/static/{name}")
         assert r.status_code == 200 and len(r.content) > 500
     assert "cdn" not in page.text.lower() and "https://" not in page.text
+    assert page.headers["content-security-policy"].startswith("default-src 'self'")
 
 
 def test_cli_rejects_unknown_objects(dataset, db, capsys):

@@ -103,6 +103,9 @@ def test_whole_session_by_clicking(browser, tmp_path):
         wait_ready(page, 0)
         page.wait_for_timeout(300)  # a few frames
 
+        # the study's render style (mid: Lambert + weak Blinn-Phong) on all three views
+        assert page.evaluate("() => window.studyTurntable.viewers.map((v) => v.style.specular)") \
+            == [0.25] * 3
         # all three views drew the mesh, and it turns
         first = page.evaluate(COUNT_DRAWN, VIEWS)
         for view, c in zip(VIEWS, first):
@@ -128,7 +131,12 @@ def test_whole_session_by_clicking(browser, tmp_path):
         assert page.evaluate("() => window.studyTurntable.yaw") > yaw + 0.5
         assert page.get_attribute("#progress", "data-judged") == "0"
 
-        # click through the whole session: always the candidate with the lower level
+        # click through the whole session: always the candidate with the lower level.
+        # Mouse clicks go to the canvases' centres (the layout does not move).
+        centre = {}
+        for side in ("left", "right"):
+            b = page.locator(f"#view-{side}").bounding_box()
+            centre[side] = (b["x"] + b["width"] / 2, b["y"] + b["height"] / 2)
         started = time.monotonic()
         reload_seconds = 0.0
         for k in range(84):
@@ -138,15 +146,15 @@ def test_whole_session_by_clicking(browser, tmp_path):
                 wait_ready(page, 40)
                 reload_seconds = time.monotonic() - t0
             wait_ready(page, k)
-            s = page.evaluate("() => window.studyState.session")
+            s, text = page.evaluate("() => [window.studyState.session, "
+                                    "document.getElementById('progress-text').innerText]")
             assert s["judged"] == k and s["round"] == k // 14 + 1
-            text = page.inner_text("#progress-text")
             assert f"round {s['round']}/6" in text and f"judgment {k + 1}/84" in text
             side = "left" if int(s["left"][-1]) <= int(s["right"][-1]) else "right"
             if k % 7 == 3:  # some by keyboard
                 page.keyboard.press("ArrowLeft" if side == "left" else "ArrowRight")
             else:
-                page.click(f"#view-{side}")
+                page.mouse.click(*centre[side])
         page.wait_for_selector('body[data-phase="done"]', timeout=15000)
         seconds = time.monotonic() - started
         assert "Thank you" in page.inner_text("#done")

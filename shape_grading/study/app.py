@@ -46,6 +46,9 @@ ROUNDS = 6
 MAX_BODY_BYTES = 16 * 1024
 AGE_BANDS = ("under 18", "18-24", "25-34", "35-44", "45-54", "55-64", "65 or over")
 GENDERS = ("man", "woman", "others")  # as in the published result file names
+# the page loads nothing from elsewhere and is not to be framed
+SECURITY_HEADERS = {"Content-Security-Policy": "default-src 'self'; frame-ancestors 'none'",
+                    "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer"}
 MeshName = Annotated[str, Field(min_length=1, max_length=200)]
 
 
@@ -166,23 +169,26 @@ class Study:
         return self.objects[k:] + self.objects[:k]
 
     def own_sessions(self, subject_id: int) -> list[dict]:
+        """The subject's sessions on this study's objects, oldest first."""
         return [s for s in self.store.sessions()
                 if s["subject_id"] == subject_id and s["object"] in self.objects]
 
-    def active_session(self, subject_id: int) -> dict | None:
-        active = [s for s in self.own_sessions(subject_id) if not s["complete"]]
+    @staticmethod
+    def active_session(mine: list[dict]) -> dict | None:
+        active = [s for s in mine if not s["complete"]]
         return active[-1] if active else None
 
-    def next_object(self, subject_id: int) -> str | None:
-        done = {s["object"] for s in self.own_sessions(subject_id) if s["complete"]}
+    def next_object(self, subject_id: int, mine: list[dict]) -> str | None:
+        done = {s["object"] for s in mine if s["complete"]}
         return next((o for o in self.order_for(subject_id) if o not in done), None)
 
     def start_next(self, subject_id: int) -> None:
         """Start the next object's session unless one is active; 409 when all are done."""
         with self.lock:
-            if self.active_session(subject_id) is not None:
+            mine = self.own_sessions(subject_id)
+            if self.active_session(mine) is not None:
                 return
-            obj = self.next_object(subject_id)
+            obj = self.next_object(subject_id, mine)
             if obj is None:
                 raise HTTPException(409, "every object of this study is already graded")
             stimuli = [m.name for m in self.dataset.meshes_of(obj)]
@@ -196,17 +202,19 @@ class Study:
         return (pair[1], pair[0]) if coin else pair
 
     def state(self, subject_id: int) -> dict:
-        done = sum(1 for s in self.own_sessions(subject_id) if s["complete"])
+        mine = self.own_sessions(subject_id)
         out = {"subject": subject_id, "render": self.render, "objects_total": len(self.objects),
-               "objects_done": done, "next_object": self.next_object(subject_id), "session": None}
-        active = self.active_session(subject_id)
+               "objects_done": sum(1 for s in mine if s["complete"]),
+               "next_object": self.next_object(subject_id, mine), "session": None}
+        active = self.active_session(mine)
         if active is not None:
             t = self.store.tournament(active["id"])
             per_round = len(t.stimuli) // 2
             pending = t.pending()
             left, right = self.shown(active["id"], t.round, pending[0])
             out["session"] = {
-                "id": active["id"], "object": active["object"], "round": t.round,
+                "id": active["id"], "object": active["object"], "render": active["render"],
+                "round": t.round,
                 "rounds": t.rounds, "judged": sum(t.points.values()),
                 "total": t.rounds * per_round, "stimuli": list(t.stimuli),
                 "left": left, "right": right,
@@ -215,9 +223,9 @@ class Study:
 
     def judge(self, subject_id: int, j: JudgmentIn) -> None:
         with self.lock:
-            active = self.active_session(subject_id)
-            mine = {s["id"]: s for s in self.own_sessions(subject_id)}
-            if j.session not in mine:
+            mine = self.own_sessions(subject_id)
+            active = self.active_session(mine)
+            if j.session not in {s["id"] for s in mine}:
                 raise HTTPException(404, f"session {j.session} is not a session of this subject")
             if active is None or active["id"] != j.session:
                 raise HTTPException(409, f"session {j.session} is complete; no more judgments")
@@ -271,7 +279,9 @@ def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token
         length = request.headers.get("content-length")
         if length is not None and (not length.isdigit() or int(length) > MAX_BODY_BYTES):
             return _error(413, f"request body larger than {MAX_BODY_BYTES} bytes")
-        return await call_next(request)
+        response = await call_next(request)
+        response.headers.update(SECURITY_HEADERS)
+        return response
 
     def subject_of(authorization: str | None) -> int:
         if not authorization or not authorization.startswith("Bearer "):

@@ -106,6 +106,7 @@ async function show(newState) {
     loadMesh(meshUrl("reference", s.object)),
   ]);
   if (state.session !== s) return;  // a newer state arrived meanwhile
+  for (const v of Object.values(viewers)) v.setStyle(s.render);  // the session's own style
   viewers.left.setMesh(left);
   viewers.right.setMesh(right);
   viewers.reference.setMesh(reference);

@@ -139,6 +139,8 @@ export class Viewer {
     gl.clearColor(...BACKGROUND, 1);
   }
 
+  setStyle(styleName) { this.style = STYLES[styleName] || STYLES.diffuse; }
+
   // Upload a parsed mesh into static buffers (replacing the previous one); null shows nothing.
   setMesh(mesh) {
     const gl = this.gl;
