@@ -418,8 +418,8 @@ def test_objects_and_render_are_checked(dataset, db):
     assert c.get("/api/config").json()["objects"] == ["bunny"]
     token, state = new_subject(c)
     assert state["session"]["object"] == "bunny" and state["render"] == "mid"
-    for bad in ({"objects": ["teapot"]}, {"render": "glossy"}):
-        with pytest.raises(ShapeGradingError, match="teapot|render"):
+    for bad in ({"objects": ["teapot"]}, {"render": "glossy"}, {"objects": ["cup", "cup"]}):
+        with pytest.raises(ShapeGradingError, match="teapot|render|twice"):
             create_app(dataset, db, **bad)
 
 

@@ -87,9 +87,14 @@ class TokenTable:
 
     def __init__(self, db_path: Path):
         self.db_path = db_path
-        with self._connect() as con:
-            con.execute("CREATE TABLE IF NOT EXISTS study_tokens (token_sha256 TEXT PRIMARY KEY,"
-                        " subject_id INTEGER NOT NULL REFERENCES subjects(id), created TEXT NOT NULL)")
+        con = self._connect()
+        try:
+            with con:
+                con.execute("CREATE TABLE IF NOT EXISTS study_tokens (token_sha256 TEXT PRIMARY KEY,"
+                            " subject_id INTEGER NOT NULL REFERENCES subjects(id),"
+                            " created TEXT NOT NULL)")
+        finally:
+            con.close()
 
     def _connect(self) -> sqlite3.Connection:
         return sqlite3.connect(self.db_path, timeout=30)
@@ -129,6 +134,8 @@ class Study:
             raise ShapeGradingError(f"render must be one of {', '.join(RENDERS)}, got {render!r}")
         self.render = render
         self.objects = list(objects) if objects else list(self.dataset.objects)
+        if len(set(self.objects)) != len(self.objects):
+            raise ShapeGradingError(f"objects listed twice: {', '.join(self.objects)}")
         for obj in self.objects:
             if obj not in self.dataset.objects:
                 raise ShapeGradingError(f"{self.dataset.root}: unknown object {obj!r} "
