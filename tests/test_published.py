@@ -37,7 +37,7 @@ def test_fixture_names_parse_and_rebuild_exactly():
 
 
 def test_import_then_export_round_trips_byte_for_byte(tmp_path):
-    store = JudgmentStore(tmp_path / "j.sqlite")
+    store = JudgmentStore(tmp_path / "j.sqlite", durable=False)
     report = import_subjects(store, FIXTURES)
     assert sorted(report["imported"]) == [p.name for p in FILES] and report["skipped"] == []
     written = export_subjects(store, tmp_path / "out")
@@ -56,7 +56,7 @@ def test_import_then_export_round_trips_byte_for_byte(tmp_path):
 
 
 def test_scores_from_imported_files_skip_sessions_flagged_F(tmp_path):
-    store = JudgmentStore(tmp_path / "j.sqlite")
+    store = JudgmentStore(tmp_path / "j.sqlite", durable=False)
     import_subjects(store, FIXTURES)
     result = compute_scores(store, max_error=1e9, bootstrap=0)
     t = result.table
@@ -97,7 +97,7 @@ GOOD = json.loads(FILES[0].read_text())
     ("animal_Diff_x_20220727_080943_f29_s84_T.json", json.dumps({**GOOD, "impulse 9": 0}), "is not '{kind}_{level}'"),
 ])
 def test_malformed_files_are_refused_and_the_store_is_unchanged(tmp_path, name, content, message):
-    store = JudgmentStore(tmp_path / "j.sqlite")
+    store = JudgmentStore(tmp_path / "j.sqlite", durable=False)
     play_random(store, store.add_subject(), "animal", 0)
     before = dump(store.path)
     with pytest.raises(PublishedFormatError, match=message):
@@ -106,7 +106,7 @@ def test_malformed_files_are_refused_and_the_store_is_unchanged(tmp_path, name, 
 
 
 def test_played_sessions_export_and_import_back(tmp_path):
-    store = JudgmentStore(tmp_path / "j.sqlite")
+    store = JudgmentStore(tmp_path / "j.sqlite", durable=False)
     dan = store.add_subject(label="dan_the_man", gender="man")
     eve, fay = store.add_subject(label="eve"), store.add_subject(label="fay")
     plays = ((dan, "animal"), (eve, "animal"), (fay, "animal"), (dan, "plant"))
@@ -121,7 +121,7 @@ def test_played_sessions_export_and_import_back(tmp_path):
         assert (f["render"], f["n"], f["total"], f["accepted"]) == ("diffuse", 28, 84, True)
         assert (f["user"], f["gender"]) in {("dan-the-man", "man"), ("eve", None), ("fay", None)}
         assert (f["error"] is None) == (f["object"] == "plant")  # a lone session is unscreened
-    back = JudgmentStore(tmp_path / "back.sqlite")
+    back = JudgmentStore(tmp_path / "back.sqlite", durable=False)
     import_subjects(back, tmp_path / "out")
     got = {(s["object"], s["label"]): back.points(s["id"]) for s in back.sessions()}
     want = {(s["object"], s["label"].replace("_", "-")): store.points(s["id"])

@@ -271,3 +271,11 @@ def test_concurrent_writers_on_one_file(tmp_path):
         assert t.complete and sum(t.points.values()) == 84
         assert len(shared.judgments(sid)) == 84
     assert len(wins) == 84
+
+
+def test_durability_setting(tmp_path):
+    # FULL (2): every commit synced before record() returns; NORMAL (1) for regenerable data
+    assert JudgmentStore(tmp_path / "a.sqlite")._con().execute("PRAGMA synchronous").fetchone()[0] == 2
+    fast = JudgmentStore(tmp_path / "b.sqlite", durable=False)
+    assert fast._con().execute("PRAGMA synchronous").fetchone()[0] == 1
+    assert fast._con().execute("PRAGMA journal_mode").fetchone()[0] == "wal"
