@@ -112,34 +112,63 @@ def _logistic5_jac(x, b1, b2, b3, b4, b5):
     return np.stack([0.5 - e, slope * (x - b3), -slope * b2, x, np.ones_like(x)], axis=1)
 
 
+def _logistic_grid_fit(z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
+    """Best (b1..b5) over a grid of (b2, b3), where the model is linear in b1, b4, b5.
+
+    For each grid point the least squares with b1, b4 ≥ 0 (b5 free) is solved exactly: the
+    unconstrained 2-column solution if it is feasible, else the better single column, else 0.
+    """
+    b2, b3 = np.meshgrid(np.geomspace(0.1, MAX_LOGISTIC_SLOPE, 24),
+                         np.quantile(z, np.linspace(0.05, 0.95, 19)), indexing="ij")
+    b2, b3 = b2.ravel(), b3.ravel()
+    sig = _logistic5(z[None, :], 1.0, b2[:, None], b3[:, None], 0.0, 0.0)
+    sc = sig - sig.mean(axis=1, keepdims=True)
+    zc, yc = z - z.mean(), y - y.mean()
+    a, b, c = (sc * sc).sum(1), sc @ zc, zc @ zc
+    r1, r2, total = sc @ yc, zc @ yc, yc @ yc
+    det = a * c - b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        both = np.stack([(c * r1 - b * r2) / det, (a * r2 - b * r1) / det], axis=1)
+        only_s = np.stack([np.maximum(r1 / a, 0.0), np.zeros_like(a)], axis=1)
+    only_z = np.tile([0.0, max(r2 / c, 0.0)], (a.size, 1))
+    candidates = [both, only_s, only_z]
+    sse = []
+    for coef in candidates:
+        feasible = np.isfinite(coef).all(axis=1) & (coef >= 0).all(axis=1)
+        value = total - 2 * (coef[:, 0] * r1 + coef[:, 1] * r2) + (
+            coef[:, 0] ** 2 * a + 2 * coef[:, 0] * coef[:, 1] * b + coef[:, 1] ** 2 * c)
+        sse.append(np.where(feasible, value, np.inf))
+    sse = np.stack(sse)  # (3, grid)
+    which, point = np.unravel_index(np.argmin(sse), sse.shape)
+    coef = candidates[which][point]
+    b5 = y.mean() - coef[0] * sig[point].mean() - coef[1] * z.mean()
+    return np.array([coef[0], b2[point], b3[point], coef[1], b5]), float(sse[which, point])
+
+
 def plcc_logistic(good: np.ndarray, human: np.ndarray) -> float:
     """PLCC between the human scores and the VQEG 5-parameter logistic of the goodness.
 
-    The goodness is standardized first, the fit is constrained non-decreasing (b1, b2, b4 ≥ 0) so
-    a metric that orders meshes the wrong way cannot score well, the slope b2 is at most
-    ``MAX_LOGISTIC_SLOPE`` per standard deviation (a near step), and three starting slopes are
-    tried; NaN when every fit fails or the fitted curve is constant.
+    f(z) = b1·(½ − 1/(1 + exp(b2 (z − b3)))) + b4·z + b5 on the standardized goodness z, fitted
+    by least squares constrained non-decreasing (b1, b2, b4 ≥ 0) so a metric that orders meshes
+    the wrong way cannot score well, with b2 ≤ ``MAX_LOGISTIC_SLOPE`` (a near step). The start is
+    the best point of a (b2, b3) grid (the model is linear in b1, b4, b5 there), refined by
+    bounded ``curve_fit``. NaN when the input or the fitted curve is constant.
     """
     x, y = np.asarray(good, float), np.asarray(human, float)
     if x.size < 6 or np.ptp(x) == 0 or np.ptp(y) == 0:
         return float("nan")
     z = (x - x.mean()) / x.std()
-    best, best_sse = None, np.inf
+    params, sse = _logistic_grid_fit(z, y)
     lower = [0.0, 0.0, -np.inf, 0.0, -np.inf]
     upper = [np.inf, MAX_LOGISTIC_SLOPE, np.inf, np.inf, np.inf]
-    for slope in (0.5, 1.0, 3.0):
-        p0 = [np.ptp(y), slope, 0.0, 0.0, y.mean()]
-        try:
-            params, _ = curve_fit(_logistic5, z, y, p0=p0, jac=_logistic5_jac,
-                                  bounds=(lower, upper), max_nfev=2000)
-        except (RuntimeError, ValueError):
-            continue
-        sse = float(np.sum((_logistic5(z, *params) - y) ** 2))
-        if np.isfinite(sse) and sse < best_sse:
-            best, best_sse = params, sse
-    if best is None:
-        return float("nan")
-    fitted = _logistic5(z, *best)
+    try:
+        refined, _ = curve_fit(_logistic5, z, y, p0=np.clip(params, lower, upper),
+                               jac=_logistic5_jac, bounds=(lower, upper), max_nfev=200)
+        if np.sum((_logistic5(z, *refined) - y) ** 2) < sse:
+            params = refined
+    except (RuntimeError, ValueError):
+        pass  # keep the grid optimum
+    fitted = _logistic5(z, *params)
     if np.ptp(fitted) <= 1e-12 * max(1.0, np.abs(fitted).max()):
         return float("nan")
     return float(_pearson_rows(fitted[None], y[None])[0])

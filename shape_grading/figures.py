@@ -1,0 +1,146 @@
+"""PNG figures of the report (matplotlib, Agg backend: no display needed).
+
+- ``scatter_object``: every metric's value against the human score on one object, one panel per
+  metric, coloured by distortion kind, titled with the SROCC.
+- ``spectra_object``: the reference's normalized SAUCD spectrum (λ', F') against one mesh of every
+  distortion kind at one level (from the spectrum cache when it has them).
+- ``average_srocc``: average SROCC per metric with its 95 % bootstrap interval.
+- ``weights_figure``: the learned weights at the knots (final fit and leave-one-object-out folds).
+"""
+from __future__ import annotations
+
+import math
+import textwrap
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from .fileio import atomic_path  # noqa: E402
+
+_COLORS = plt.get_cmap("tab10").colors
+
+
+def _save(fig, path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
+
+
+def _kind_colors(kinds) -> dict:
+    return {k: _COLORS[i % len(_COLORS)] for i, k in enumerate(kinds)}
+
+
+def scatter_object(bench, obj: str, path, labels: dict | None = None, note: str = "") -> None:
+    """Metric value (x) vs human score (y) for each metric of ``bench`` on object ``obj``."""
+    labels = labels or {}
+    metrics = bench.metrics
+    cols = min(3, len(metrics))
+    rows = math.ceil(len(metrics) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 2.9 * rows), squeeze=False)
+    kinds = list(dict.fromkeys(k for m in metrics for k in bench.cells[m, obj].kinds))
+    colors = _kind_colors(kinds)
+    for ax, m in zip(axes.flat, metrics):
+        cell = bench.cells[m, obj]
+        name = labels.get(m, m)
+        if cell.unavailable or cell.x.size == 0:
+            ax.axis("off")
+            ax.text(0.5, 0.5, "\n".join(textwrap.wrap(cell.unavailable or "no values", 40)),
+                    ha="center", va="center", fontsize=7, transform=ax.transAxes)
+            ax.set_title(name, fontsize=8)
+            continue
+        values = -cell.x if bench.lower_is_better[m] else cell.x
+        if values.min() > 0 and values.max() > 50 * values.min():
+            ax.set_xscale("log")  # heavy-tailed distances
+        for kind in kinds:
+            sel = cell.kinds == kind
+            ax.scatter(values[sel], cell.y[sel], s=14, color=colors[kind], label=kind)
+        srocc = bench._point(cell, "srocc")[0]
+        arrow = "↓" if bench.lower_is_better[m] else "↑"
+        ax.set_title(f"{name} {arrow}  SROCC {srocc:.2f}" if np.isfinite(srocc)
+                     else f"{name} {arrow}  SROCC n/a", fontsize=8)
+        ax.set_xlabel("metric value", fontsize=8)
+        ax.set_ylabel("human score", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(metrics):]:
+        ax.axis("off")
+    handles, names = axes.flat[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, names, loc="lower center", ncol=min(7, len(names)), fontsize=7)
+    fig.suptitle(f"{obj}: metric vs human score" + (f" — {note}" if note else ""), fontsize=10)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    _save(fig, path)
+
+
+def spectra_object(dataset, obj: str, path, level: int = 2, cache_dir=None) -> None:
+    """Normalized spectrum of the reference vs one mesh per kind at ``level`` (SPEC §4.5–4.6)."""
+    import metrics
+    from metrics.saucd import normalized_spectrum
+
+    from .meshio import load_mesh
+
+    def spectrum_of(mesh):
+        return normalized_spectrum(metrics.spectrum(mesh, "cotan", cache_dir=cache_dir))
+
+    ref_l, ref_f = spectrum_of(dataset.reference(obj))
+    chosen = [m for m in dataset.meshes_of(obj) if m.level == level]
+    cols = 4
+    rows = math.ceil(len(chosen) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), squeeze=False)
+    colors = _kind_colors([m.kind for m in chosen])
+    for ax, m in zip(axes.flat, chosen):
+        lam, amp = spectrum_of(load_mesh(m.path))
+        for x, y, color, label in ((ref_l, ref_f, "0.4", "reference"),
+                                   (lam, amp, colors[m.kind], m.kind)):
+            positive = x > 0  # log axis: λ' = 0 (the constant mode, F' = 0) is left out
+            ax.plot(x[positive], y[positive], color=color, lw=0.8, alpha=0.85, label=label)
+        ax.axvline(float(metrics.KNOTS[-1]), color="0.6", ls=":", lw=0.8)
+        ax.set_title(f"{m.kind} (level {level})", fontsize=8)
+        ax.set_xscale("log")
+        ax.set_xlabel("normalized eigenvalue λ'", fontsize=7)
+        ax.set_ylabel("normalized amplitude F'", fontsize=7)
+        ax.tick_params(labelsize=6)
+    for ax in list(axes.flat)[len(chosen):]:
+        ax.axis("off")
+    fig.suptitle(f"{obj}: spectra (dotted: last weight knot λ' = 0.05)", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    _save(fig, path)
+
+
+def average_srocc(tidy: pd.DataFrame, path, labels: dict | None = None, note: str = "") -> None:
+    """Average SROCC per metric (sorted) with its 95 % bootstrap interval."""
+    labels = labels or {}
+    rows = tidy[(tidy["object"] == "average") & (tidy["criterion"] == "srocc")]
+    rows = rows[np.isfinite(rows["value"])].sort_values("value")
+    fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(rows) + 1.4))
+    y = np.arange(len(rows))
+    lo = (rows["value"] - rows["ci_low"]).clip(lower=0).fillna(0)
+    hi = (rows["ci_high"] - rows["value"]).clip(lower=0).fillna(0)
+    ax.errorbar(rows["value"], y, xerr=[lo, hi], fmt="o", color="C0", ecolor="0.5", capsize=3)
+    ax.set_yticks(y, [labels.get(m, m) for m in rows["metric"]], fontsize=8)
+    ax.axvline(0, color="0.7", lw=0.8)
+    ax.set_xlim(-1.05, 1.05)
+    ax.set_xlabel("average SROCC over objects (95 % bootstrap interval)", fontsize=8)
+    ax.set_title("Agreement with the human scores" + (f"\n{note}" if note else ""), fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def weights_figure(document: dict, path) -> None:
+    """Learned weights at the knots: the all-objects fit and every leave-one-object-out fold."""
+    knots = np.asarray(document["knots"])
+    fig, ax = plt.subplots(figsize=(6.5, 3.0))
+    for fold in document.get("looo", {}).values():
+        ax.plot(knots, fold["weights"], color="0.75", lw=0.8)
+    ax.plot(knots, document["weights"], "o-", color="C3", lw=1.5, ms=3, label="all objects")
+    ax.axhline(1, color="0.5", ls=":", lw=0.8)
+    ax.set_xlabel("knot λ' (normalized eigenvalue)", fontsize=8)
+    ax.set_ylabel("weight", fontsize=8)
+    ax.set_title("Human-adjusted SAUCD weights (grey: leave-one-object-out folds; "
+                 "dotted: plain SAUCD)", fontsize=8)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, path)

@@ -1,0 +1,142 @@
+"""Headless software renderer (numpy z-buffer) and the contact sheet of an object's meshes.
+
+No display, OpenGL or GPU: triangles are rasterized in numpy (pixel centres tested against the
+triangle's edge functions, nearest depth wins) with flat, two-sided Lambertian shading from a
+light near the camera. Orthographic camera; every mesh of an object is seen with the
+*reference's* camera and framing, so sizes compare across tiles (a scaled mesh looks scaled).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+BACKGROUND = 1.0
+AMBIENT = 0.1
+_LIGHT = np.array([-0.5, 0.6, 0.7]) / np.linalg.norm([-0.5, 0.6, 0.7])
+_CHUNK = 2_000_000  # candidate pixels rasterized at once
+
+
+def view_rotation(vertices: np.ndarray) -> np.ndarray:
+    """Rotation world → camera (camera looks down −z) for an oblique view of a shape.
+
+    From the principal axes e0 (least spread) … e2 (most): the camera sits mostly along e0, so a
+    flat shape is seen from its broad side, tilted toward e1 and e2; e2 runs left to right.
+    Axis signs are fixed (largest component positive), so the view is deterministic.
+    """
+    centred = vertices - vertices.mean(axis=0)
+    _, axes = np.linalg.eigh(centred.T @ centred)
+    axes = axes * np.sign(axes[np.abs(axes).argmax(axis=0), range(3)])
+    toward = axes @ np.array([0.8, 0.45, 0.35])
+    toward /= np.linalg.norm(toward)
+    right = axes[:, 2] - (axes[:, 2] @ toward) * toward
+    right /= np.linalg.norm(right)
+    return np.stack([right, np.cross(toward, right), toward])
+
+
+def camera_for(vertices, margin: float = 1.08) -> tuple[np.ndarray, np.ndarray, float]:
+    """(rotation, centre, half-width) framing a mesh tightly in the view of ``view_rotation``."""
+    vertices = np.asarray(vertices, dtype=float)
+    rotation = view_rotation(vertices)
+    cam = vertices @ rotation.T
+    lo, hi = cam.min(axis=0), cam.max(axis=0)
+    centre = ((lo + hi) / 2) @ rotation  # back to world coordinates
+    return rotation, centre, float(np.max(hi[:2] - lo[:2])) / 2 * margin
+
+
+def render(vertices, faces, size: int = 160, camera=None) -> np.ndarray:
+    """Grey image (size × size, values in [0, 1], background 1) of a triangle mesh.
+
+    ``camera``: (rotation, centre, half-width) as from :func:`camera_for` (default: the mesh's
+    own).
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
+    rotation, centre, half = camera if camera is not None else camera_for(vertices)
+    cam = (vertices - centre) @ rotation.T
+    sx = (cam[:, 0] / half * 0.5 + 0.5) * size
+    sy = (0.5 - cam[:, 1] / half * 0.5) * size
+    depth = cam[:, 2]
+    tri = cam[faces]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(normals, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        shade = AMBIENT + (1 - AMBIENT) * np.abs(normals @ _LIGHT) / length
+    shade = np.nan_to_num(shade, nan=AMBIENT)
+
+    x, y, z = sx[faces], sy[faces], depth[faces]
+    x0 = np.clip(np.ceil(x.min(axis=1) - 0.5), 0, size).astype(np.int64)
+    x1 = np.clip(np.floor(x.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
+    y0 = np.clip(np.ceil(y.min(axis=1) - 0.5), 0, size).astype(np.int64)
+    y1 = np.clip(np.floor(y.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
+    width, height = x1 - x0 + 1, y1 - y0 + 1
+    area = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
+    keep = np.flatnonzero((width > 0) & (height > 0) & (area != 0) & (length > 0))
+    zbuf = np.full(size * size, -np.inf)
+    image = np.full(size * size, BACKGROUND)
+    counts = width[keep] * height[keep]
+    cum = np.cumsum(counts)
+    start = 0
+    while start < keep.size:  # chunks of about _CHUNK candidate pixels
+        stop = max(start + 1, int(np.searchsorted(cum, cum[start] - counts[start] + _CHUNK,
+                                                  side="right")))
+        f, n = keep[start:stop], counts[start:stop]
+        face = np.repeat(f, n)
+        local = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        cx = x0[face] + local % width[face]
+        cy = y0[face] + local // width[face]
+        px, py = cx + 0.5, cy + 0.5
+        xf, yf, zf = x[face], y[face], z[face]
+        w0 = ((xf[:, 1] - px) * (yf[:, 2] - py) - (xf[:, 2] - px) * (yf[:, 1] - py)) / area[face]
+        w1 = ((xf[:, 2] - px) * (yf[:, 0] - py) - (xf[:, 0] - px) * (yf[:, 2] - py)) / area[face]
+        w2 = 1.0 - w0 - w1
+        inside = (w0 >= -1e-9) & (w1 >= -1e-9) & (w2 >= -1e-9)
+        d = (w0 * zf[:, 0] + w1 * zf[:, 1] + w2 * zf[:, 2])[inside]
+        pix = (cy * size + cx)[inside]
+        s = shade[face[inside]]
+        order = np.lexsort((-d, pix))  # per pixel, the nearest (largest depth) first
+        pix, first = np.unique(pix[order], return_index=True)
+        d, s = d[order][first], s[order][first]
+        nearer = d > zbuf[pix]
+        zbuf[pix[nearer]] = d[nearer]
+        image[pix[nearer]] = s[nearer]
+        start = stop
+    return image.reshape(size, size)
+
+
+def contact_sheet(dataset, obj: str, path, size: int = 160) -> None:
+    """PNG of the object's meshes: one row per kind (levels 1..4), the reference first."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .fileio import atomic_path
+    from .meshio import load_mesh
+
+    reference = dataset.reference(obj)
+    camera = camera_for(reference.vertices)
+    ref_image = render(reference.vertices, reference.faces, size, camera)
+    meshes = dataset.meshes_of(obj)
+    kinds = list(dict.fromkeys(m.kind for m in meshes))
+    levels = sorted({m.level for m in meshes})
+    fig, axes = plt.subplots(len(kinds), len(levels) + 1, squeeze=False,
+                             figsize=(1.6 * (len(levels) + 1), 1.6 * len(kinds)))
+    for ax in axes.flat:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for row, kind in enumerate(kinds):
+        axes[row, 0].imshow(ref_image, cmap="gray", vmin=0, vmax=1)
+        axes[row, 0].set_ylabel(kind, fontsize=6)
+        if row == 0:
+            axes[row, 0].set_title("reference", fontsize=7)
+        for m in meshes:
+            if m.kind != kind:
+                continue
+            mesh = load_mesh(m.path)
+            ax = axes[row, levels.index(m.level) + 1]
+            ax.imshow(render(mesh.vertices, mesh.faces, size, camera), cmap="gray", vmin=0, vmax=1)
+            if row == 0:
+                ax.set_title(f"level {m.level}", fontsize=7)
+    fig.suptitle(f"{obj}: {len(meshes)} distorted meshes", fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

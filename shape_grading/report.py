@@ -1,0 +1,303 @@
+"""``shape-grading report``: correlation tables, figures and ``index.html`` (SPEC §7, §8).
+
+Inputs: the dataset folder, the measure table (default ``DATASET/measure/metrics.csv``), the
+human scores (default ``DATASET/human/human_scores.csv``) and optionally the ``train-weights``
+folder holding ``heldout_scores.csv`` (default ``DATASET/weights`` when it exists).
+
+The ``saucd_weighted`` row uses only held-out predictions: with a ``heldout_scores.csv`` the
+measure table's values are replaced by the leave-one-object-out ones (row label
+``saucd_weighted (LOOO)``); without one, measured values are kept only if ``measure`` used an
+external weights file (trained elsewhere), else the row is reported unavailable.
+
+Outputs in ``OUT``: ``benchmark.csv`` (the tidy table, with an ``observers`` column),
+``tables/{criterion}.md|.tex|.csv``, ``kinds.csv`` (per-kind breakdown), ``paired_tests.csv``,
+``figures/*.png``, ``report.json`` (counts and settings) and ``index.html``. When any score
+came from simulated observers every table and the page say so at the top.
+"""
+from __future__ import annotations
+
+import json
+import time
+from html import escape
+from pathlib import Path
+
+import pandas as pd
+from tqdm import tqdm
+
+from . import figures, tables
+from .correlation import (CRITERIA, Benchmark, read_human_scores, read_measure_table)
+from .dataset import Dataset
+from .errors import ShapeGradingError
+from .fileio import write_json, write_text
+from .train import HELDOUT_FILE
+
+WEIGHTED = "saucd_weighted"
+LOOO_LABEL = "saucd_weighted (LOOO)"
+SIMULATION_FILE = "simulation.json"  # written by ``run`` beside simulated human scores
+HEADLINE = "srocc"
+
+
+def observers_note(provenance: dict, simulation: dict | None) -> str | None:
+    """None for human observers, else a one-line description of the simulated observers."""
+    if provenance.get("observers") != "simulated observers":
+        return None
+    details = []
+    if simulation:
+        oracle = simulation.get("oracle")
+        details.append("oracle: distortion level" if oracle == "levels" else f"oracle: {oracle}")
+        if "noise" in simulation:
+            details.append(f"noise σ = {simulation['noise']:g}")
+    n = (simulation or {}).get("subjects", provenance.get("n_subjects"))
+    if n:
+        details.append(f"{n} subjects")
+    return "simulated observers" + (f" ({', '.join(details)})" if details else "")
+
+
+def _with_heldout(table: pd.DataFrame, weights_dir: Path | None, info: dict
+                  ) -> tuple[pd.DataFrame, dict, str]:
+    """Measure table whose saucd_weighted rows are held-out predictions; (table, labels, text)."""
+    heldout = weights_dir / HELDOUT_FILE if weights_dir else None
+    keys = ["object", "kind", "level"]
+    if heldout is not None and heldout.is_file():
+        pred = pd.read_csv(heldout)
+        if pred.empty:
+            return _unavailable(table, "unavailable: leave-one-object-out needs at least 2 "
+                                "objects"), {}, "no held-out predictions (one object only)"
+        pred["level"] = pred["level"].astype(int)
+        meshes = table[keys].drop_duplicates()
+        rows = meshes.merge(pred, on=keys, how="left")
+        rows["metric"], rows["seconds"] = WEIGHTED, 0.0
+        rows["error"] = rows["value"].isna().map({True: "no held-out prediction", False: ""})
+        rest = table[table["metric"] != WEIGHTED]
+        return (pd.concat([rest, rows[table.columns]], ignore_index=True),
+                {WEIGHTED: LOOO_LABEL},
+                f"leave-one-object-out predictions from {heldout}")
+    if WEIGHTED not in set(table["metric"]):
+        return table, {}, "not measured"
+    used = info.get("saucd_weights", "all ones")
+    if used != "all ones":
+        return table, {WEIGHTED: f"{WEIGHTED} (weights file)"}, f"external weights {used}"
+    return (_unavailable(table, "unavailable: no learned weights (run train-weights)"), {},
+            "no learned weights")
+
+
+def _unavailable(table: pd.DataFrame, reason: str) -> pd.DataFrame:
+    table = table.copy()
+    sel = table["metric"] == WEIGHTED
+    table.loc[sel, "value"] = float("nan")
+    table.loc[sel, "error"] = reason
+    return table
+
+
+def _paired_tests(bench: Benchmark, tidy: pd.DataFrame) -> pd.DataFrame:
+    avg = tidy[(tidy["object"] == "average") & (tidy["criterion"] == "srocc")]
+    ranked = list(avg.dropna(subset=["value"]).sort_values("value", ascending=False)["metric"])
+    rows = []
+    for a in ranked:
+        for b in ranked:
+            if a == b or not bench.n_boot:
+                continue
+            try:
+                rows.append(bench.paired_test(a, b, "srocc"))
+            except ValueError:  # not scored on the same meshes of every object
+                continue
+    return pd.DataFrame(rows, columns=["a", "b", "criterion", "diff", "ci_low", "ci_high",
+                                       "p_value"])
+
+
+def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: int = 1000,
+           seed: int = 0, contact_sheets: bool = True, progress: bool = True) -> Path:
+    """Write the report into ``out``; return the path of its ``index.html``."""
+    started = time.perf_counter()
+    ds = Dataset(dataset)
+    out = Path(out)
+    measure = Path(measure) if measure else ds.root / "measure" / "metrics.csv"
+    scores = Path(scores) if scores else ds.root / "human" / "human_scores.csv"
+    if weights_dir is None and (ds.root / "weights").is_dir():
+        weights_dir = ds.root / "weights"
+    weights_dir = Path(weights_dir) if weights_dir else None
+    info_path = measure.parent / "measure.json"
+    info = json.loads(info_path.read_text()) if info_path.is_file() else {}
+    lower = {m: v["lower_is_better"] for m, v in info.get("metrics", {}).items()}
+    human, provenance = read_human_scores(scores)
+    simulation_path = scores.parent / SIMULATION_FILE
+    simulation = json.loads(simulation_path.read_text()) if simulation_path.is_file() else None
+    note = observers_note(provenance, simulation)
+    table, labels, weighted_text = _with_heldout(read_measure_table(measure), weights_dir, info)
+
+    bench = Benchmark(table, human, lower, n_boot=n_boot, seed=seed)
+    tidy = bench.table()
+    tidy_out = tidy.assign(observers=note or "human")
+    write_text(out / "benchmark.csv", tidy_out.to_csv(index=False, float_format="%.6f"))
+    written = tables.write_tables(tidy, out / "tables", CRITERIA, note, labels)
+    kinds = bench.kind_breakdown()
+    write_text(out / "kinds.csv", kinds.assign(observers=note or "human").to_csv(
+        index=False, float_format="%.6f"))
+    paired = _paired_tests(bench, tidy)
+    write_text(out / "paired_tests.csv", paired.assign(observers=note or "human").to_csv(
+        index=False, float_format="%.6f"))
+
+    fig_dir = out / "figures"
+    problems = []
+    figures.average_srocc(tidy, fig_dir / "average_srocc.png", labels, note or "")
+    weights_doc = None
+    if weights_dir is not None and (weights_dir / "weights.json").is_file():
+        weights_doc = json.loads((weights_dir / "weights.json").read_text())
+        figures.weights_figure(weights_doc, fig_dir / "weights.png")
+    cache_dir = info.get("spectrum_cache") or ds.root / "cache" / "spectra"
+    for obj in tqdm(ds.objects, desc="report figures", unit="object", disable=not progress):
+        figures.scatter_object(bench, obj, fig_dir / f"scatter_{obj}.png", labels, note or "")
+        try:
+            figures.spectra_object(ds, obj, fig_dir / f"spectra_{obj}.png", cache_dir=cache_dir)
+        except (ValueError, MemoryError, ShapeGradingError) as exc:
+            problems.append(f"spectra of {obj}: {exc}")
+        if contact_sheets:
+            from .render import contact_sheet
+            contact_sheet(ds, obj, fig_dir / f"contact_{obj}.png")
+
+    counts = _counts(tidy, bench)
+    summary = {"format": "shape-grading-report/1", "dataset": str(ds.root),
+               "measure": str(measure), "scores": str(scores),
+               "weights_dir": str(weights_dir) if weights_dir else None,
+               "observers": note or "human", "saucd_weighted": weighted_text,
+               "bootstrap": {"replicates": n_boot, "seed": seed,
+                             "unit": "meshes resampled within each object"},
+               "counts": counts, "figure_problems": problems,
+               "seconds": round(time.perf_counter() - started, 2)}
+    write_json(out / "report.json", summary)
+    index = out / "index.html"
+    write_text(index, _page(ds, tidy, labels, note, simulation, written, kinds, paired,
+                            weights_doc, counts, summary, contact_sheets))
+    return index
+
+
+def _counts(tidy: pd.DataFrame, bench: Benchmark) -> dict:
+    per_object = tidy[tidy["object"] != "average"]
+    return {
+        "n_a": {c: int(per_object[per_object["criterion"] == c]["n_na"].sum()) for c in CRITERIA},
+        "unavailable_metrics": sorted({m for m in bench.metrics
+                                       if all(bench.cells[m, o].unavailable
+                                              for o in bench.objects)}),
+        "missing_meshes": {m: int(sum(bench.cells[m, o].n_missing for o in bench.objects
+                                      if not bench.cells[m, o].unavailable))
+                           for m in bench.metrics},
+        "objects": len(bench.objects),
+    }
+
+
+_CSS = """body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:.5em 0;font-size:.9em}td,th{border:1px solid #ccc;
+padding:.2em .5em;text-align:right}th:first-child{text-align:left}.banner{background:#fdd;
+border:2px solid #c00;padding:.8em;font-weight:bold}.small{font-size:.85em;color:#555}
+img{max-width:100%;border:1px solid #eee}"""
+
+
+def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_doc, counts,
+          summary, contact_sheets) -> str:
+    def rel(path):
+        return escape(str(Path(path).relative_to(Path(written[HEADLINE]["md"]).parent.parent)))
+
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>Shape Grading report"
+             f"</title><style>{_CSS}</style></head><body>"]
+    if note:
+        oracle = (simulation or {}).get("oracle")
+        extra = (" The latent quality is the distortion level, so every correlation below "
+                 "measures agreement with the level order, not with people."
+                 if oracle == "levels" else "")
+        parts.append(f"<p class=banner>These scores come from {escape(note)}, not from human "
+                     f"observers.{escape(extra)}</p>")
+    parts.append("<h1>Shape Grading: metrics against human scores</h1>")
+    parts.append(f"<p>Dataset <code>{escape(str(ds.root))}</code>: {len(ds.objects)} objects, "
+                 f"{len(ds.meshes)} distorted meshes. Observers: {escape(note or 'human')}. "
+                 f"<code>saucd_weighted</code>: {escape(summary['saucd_weighted'])}.</p>")
+    na = ", ".join(f"{c}: {n}" for c, n in counts["n_a"].items())
+    unavailable = ", ".join(counts["unavailable_metrics"]) or "none"
+    missing = ", ".join(f"{m}: {n}" for m, n in counts["missing_meshes"].items() if n) or "none"
+    parts.append(f"<p>Undefined correlations (n/a, counted as 0 in the averages) — {na}. "
+                 f"Unavailable metrics: {escape(unavailable)}. Meshes left out for a missing "
+                 f"value or score: {escape(missing)}.</p>")
+    for criterion in CRITERIA:
+        files = " · ".join(f"<a href='{rel(p)}'>{fmt}</a>"
+                           for fmt, p in written[criterion].items())
+        parts.append(f"<h2>{escape(tables.TITLES[criterion])}</h2>"
+                     + (f"<p class=small>{escape(note)}</p>" if note else "")
+                     + tables.html(tidy, criterion, labels) + f"<p class=small>{files}</p>")
+    parts.append("<h2>Average SROCC with 95 % bootstrap intervals</h2>"
+                 "<p class=small>Meshes resampled with replacement within each object "
+                 f"({summary['bootstrap']['replicates']} replicates, seed "
+                 f"{summary['bootstrap']['seed']}).</p><img src='figures/average_srocc.png'>")
+    parts.append("<h2>Paired bootstrap tests (average SROCC)</h2><p class=small>Cell (row a, "
+                 "column b): one-sided p-value that a beats b, from the same resamples.</p>")
+    if len(paired):
+        matrix = paired.pivot(index="a", columns="b", values="p_value")
+        order = list(dict.fromkeys(paired["a"]))
+        matrix = matrix.reindex(index=order, columns=order)
+        head = "".join(f"<th>{escape(labels.get(b, b))}</th>" for b in order)
+        body = "".join(
+            f"<tr><th>{escape(labels.get(a, a))}</th>" + "".join(
+                "<td>–</td>" if a == b else f"<td>{matrix.at[a, b]:.3f}</td>" for b in order)
+            + "</tr>" for a in order)
+        parts.append(f"<table><tr><th>a \\ b</th>{head}</tr>{body}</table>")
+    parts.append("<h2>Per distortion kind (SROCC)</h2><p class=small>Within each object and "
+                 "kind, the correlation over that kind's levels; averaged over objects "
+                 "(n/a counted as 0). <a href='kinds.csv'>kinds.csv</a></p>")
+    srocc = kinds[kinds["criterion"] == "srocc"]
+    if len(srocc):
+        grid = srocc.pivot(index="metric", columns="kind", values="value")
+        grid = grid.reindex(index=list(dict.fromkeys(srocc["metric"])))
+        na_grid = srocc.pivot(index="metric", columns="kind", values="n_na").reindex(grid.index)
+        head = "".join(f"<th>{escape(k)}</th>" for k in grid.columns)
+        body = "".join(
+            f"<tr><th>{escape(labels.get(m, m))}</th>" + "".join(
+                f"<td>{grid.at[m, k]:.3f}" + (f" ({na_grid.at[m, k]} n/a)"
+                                              if na_grid.at[m, k] else "") + "</td>"
+                for k in grid.columns) + "</tr>" for m in grid.index)
+        parts.append(f"<table><tr><th>metric</th>{head}</tr>{body}</table>")
+    if weights_doc is not None:
+        parts.append("<h2>Learned weights (human-adjusted SAUCD)</h2><img src='figures/"
+                     "weights.png'><table><tr><th>held-out object</th><th>SROCC weighted</th>"
+                     "<th>SROCC plain SAUCD</th></tr>")
+        for obj, fold in weights_doc.get("looo", {}).items():
+            w = (fold.get("heldout") or {}).get("srocc")
+            p = (fold.get("heldout_saucd") or {}).get("srocc")
+            parts.append(f"<tr><th>{escape(obj)}</th><td>{_fmt(w)}</td><td>{_fmt(p)}</td></tr>")
+        parts.append("</table>")
+    parts.append("<h2>Per object</h2>")
+    for obj in ds.objects:
+        parts.append(f"<h3>{escape(obj)}</h3><img src='figures/scatter_{escape(obj)}.png'>"
+                     f"<img src='figures/spectra_{escape(obj)}.png'>")
+        if contact_sheets:
+            parts.append(f"<img src='figures/contact_{escape(obj)}.png'>")
+    if summary["figure_problems"]:
+        parts.append("<p class=small>Figures not drawn: "
+                     + escape("; ".join(summary["figure_problems"])) + "</p>")
+    parts.append(f"<p class=small>Tidy table: <a href='benchmark.csv'>benchmark.csv</a> · "
+                 f"paired tests: <a href='paired_tests.csv'>paired_tests.csv</a> · "
+                 f"<a href='report.json'>report.json</a></p></body></html>\n")
+    return "\n".join(parts)
+
+
+def _fmt(value) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--dataset", required=True, help="dataset folder")
+    parser.add_argument("--measure", help="metrics table (default DATASET/measure/metrics.csv)")
+    parser.add_argument("--scores", help="human_scores.csv (default DATASET/human/"
+                        "human_scores.csv)")
+    parser.add_argument("--weights-dir", help="train-weights output folder with "
+                        f"{HELDOUT_FILE} (default DATASET/weights if present)")
+    parser.add_argument("--out", required=True, help="report folder")
+    parser.add_argument("--bootstrap", type=int, default=1000,
+                        help="bootstrap replicates (default 1000; 0 = no intervals)")
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    parser.add_argument("--no-contact-sheets", action="store_true",
+                        help="skip rendering the contact sheets")
+
+
+def main(args) -> int:
+    index = report(args.dataset, args.out, args.measure, args.scores, args.weights_dir,
+                   args.bootstrap, args.seed, not args.no_contact_sheets)
+    print(index)
+    return 0

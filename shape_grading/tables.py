@@ -1,0 +1,145 @@
+"""The paper's tables from the tidy correlation table: Markdown, LaTeX and CSV (SPEC §7).
+
+One table per criterion: rows = metrics, columns = objects + ``average``. The best value of each
+column (the highest signed correlation; ties all marked) is bold in Markdown and LaTeX. An
+undefined correlation shows as ``n/a``, a metric that could not run as ``unavailable``.
+
+Provenance note (e.g. "simulated observers (oracle: …)"): the Markdown heading line and the LaTeX
+caption (plus a leading ``%`` comment) carry it; the CSV carries it in a last ``observers``
+column on every row ("human" for real observers), so the file stays a plain machine-readable
+table (``pandas.read_csv`` reads ``n/a`` as NaN).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .fileio import write_text
+
+TITLES = {"plcc": "PLCC", "srocc": "SROCC", "krocc": "KROCC",
+          "plcc_logistic": "PLCC after the VQEG 5-parameter logistic fit"}
+DIGITS = 3
+
+
+def criterion_table(tidy: pd.DataFrame, criterion: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(values, notes): metric × (objects…, average), in the tidy table's order."""
+    part = tidy[tidy["criterion"] == criterion]
+    metrics = list(dict.fromkeys(part["metric"]))
+    columns = [o for o in dict.fromkeys(part["object"]) if o != "average"] + ["average"]
+    values = part.pivot(index="metric", columns="object", values="value").reindex(
+        index=metrics, columns=columns)
+    notes = part.pivot(index="metric", columns="object", values="note").reindex(
+        index=metrics, columns=columns).fillna("")
+    return values, notes
+
+
+def best_mask(values: pd.DataFrame) -> pd.DataFrame:
+    """True where a cell holds its column's highest finite value (within 1e-12)."""
+    best = values.max(axis=0, skipna=True)
+    return values.ge(best - 1e-12, axis=1) & values.notna()
+
+
+def _cell(value: float, note: str) -> str:
+    if np.isfinite(value):
+        return f"{value:.{DIGITS}f}"
+    return "unavailable" if note.startswith("unavailable") else "n/a"
+
+
+def _na_line(values: pd.DataFrame, notes: pd.DataFrame) -> str:
+    per_object = values.drop(columns="average")
+    undefined = int((per_object.isna() & ~notes.drop(columns="average").apply(
+        lambda c: c.str.startswith("unavailable"))).sum().sum())
+    return (f"{undefined} undefined correlation(s) (n/a, constant input or failed fit) in this "
+            "table; each counts as 0 in the average.")
+
+
+def markdown(tidy: pd.DataFrame, criterion: str, note: str | None = None,
+             labels: dict | None = None) -> str:
+    values, notes = criterion_table(tidy, criterion)
+    bold = best_mask(values)
+    labels = labels or {}
+    heading = f"## {TITLES.get(criterion, criterion)}" + (f" — {note}" if note else "")
+    lines = [heading, "", "| metric | " + " | ".join(values.columns) + " |",
+             "|---|" + "---:|" * len(values.columns)]
+    for metric in values.index:
+        cells = []
+        for col in values.columns:
+            text = _cell(values.at[metric, col], notes.at[metric, col])
+            cells.append(f"**{text}**" if bold.at[metric, col] else text)
+        lines.append(f"| {labels.get(metric, metric)} | " + " | ".join(cells) + " |")
+    lines += ["", "Best per column in bold. " + _na_line(values, notes), ""]
+    return "\n".join(lines)
+
+
+def _tex(text: str) -> str:
+    return text.replace("\\", r"\textbackslash{}").replace("_", r"\_").replace("%", r"\%") \
+        .replace("&", r"\&").replace("#", r"\#").replace("σ", r"$\sigma$")
+
+
+def latex(tidy: pd.DataFrame, criterion: str, note: str | None = None,
+          labels: dict | None = None) -> str:
+    values, notes = criterion_table(tidy, criterion)
+    bold = best_mask(values)
+    labels = labels or {}
+    caption = TITLES.get(criterion, criterion) + (f" ({note})" if note else "") + \
+        ". Best per column in bold. " + _na_line(values, notes)
+    lines = ([f"% {note}"] if note else []) + [
+        r"\begin{table}[t]", r"\centering", r"\small",
+        r"\begin{tabular}{l" + "r" * len(values.columns) + "}", r"\toprule",
+        "metric & " + " & ".join(_tex(c) for c in values.columns) + r" \\", r"\midrule"]
+    for metric in values.index:
+        cells = []
+        for col in values.columns:
+            text = _cell(values.at[metric, col], notes.at[metric, col])
+            cells.append(rf"\textbf{{{text}}}" if bold.at[metric, col] else text)
+        lines.append(_tex(labels.get(metric, metric)) + " & " + " & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", rf"\caption{{{_tex(caption)}}}",
+              rf"\label{{tab:{criterion}}}", r"\end{table}", ""]
+    return "\n".join(lines)
+
+
+def csv_text(tidy: pd.DataFrame, criterion: str, note: str | None = None,
+             labels: dict | None = None) -> str:
+    values, _ = criterion_table(tidy, criterion)
+    out = values.rename(index=labels or {})
+    out.index.name = "metric"
+    out["observers"] = note or "human"
+    return out.to_csv(na_rep="n/a", float_format="%.6f")
+
+
+def write_tables(tidy: pd.DataFrame, out_dir, criteria, note: str | None = None,
+                 labels: dict | None = None) -> dict[str, dict[str, Path]]:
+    """``{criterion}.md/.tex/.csv`` in ``out_dir``; returns criterion → format → path."""
+    out_dir = Path(out_dir)
+    written = {}
+    for criterion in criteria:
+        paths = {fmt: out_dir / f"{criterion}.{fmt}" for fmt in ("md", "tex", "csv")}
+        write_text(paths["md"], markdown(tidy, criterion, note, labels))
+        write_text(paths["tex"], latex(tidy, criterion, note, labels))
+        write_text(paths["csv"], csv_text(tidy, criterion, note, labels))
+        written[criterion] = paths
+    return written
+
+
+def html(tidy: pd.DataFrame, criterion: str, labels: dict | None = None) -> str:
+    """An HTML ``<table>`` of one criterion (best per column in bold)."""
+    from html import escape
+
+    values, notes = criterion_table(tidy, criterion)
+    bold = best_mask(values)
+    labels = labels or {}
+    head = "".join(f"<th>{escape(c)}</th>" for c in values.columns)
+    body = []
+    for metric in values.index:
+        cells = []
+        for col in values.columns:
+            text = escape(_cell(values.at[metric, col], notes.at[metric, col]))
+            title = escape(notes.at[metric, col])
+            cells.append(f'<td title="{title}">' + (f"<b>{text}</b>" if bold.at[metric, col]
+                                                    else text) + "</td>")
+        body.append(f"<tr><th>{escape(labels.get(metric, metric))}</th>{''.join(cells)}</tr>")
+    return (f"<table><thead><tr><th>metric</th>{head}</tr></thead><tbody>"
+            + "".join(body) + f"</tbody></table><p class=small>{escape(_na_line(values, notes))}"
+            "</p>")
