@@ -155,7 +155,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--dataset", required=True, help="dataset folder (its objects and meshes)")
     parser.add_argument("--db", required=True, help="judgment database (SQLite file; created if absent)")
     parser.add_argument("--subjects", type=int, required=True,
-                        help="number of simulated subjects; each grades every object once")
+                        help="number of simulated subjects; each grades every object once. "
+                        "Running again with the same oracle/noise/seed reuses those subjects: "
+                        "complete sessions are kept, interrupted ones finished, extra ones added")
     parser.add_argument("--oracle", default="levels",
                         help="latent quality: 'levels' (= -distortion level) or a metric name whose "
                         "goodness is read from the --measure table (default: levels)")
