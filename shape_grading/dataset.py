@@ -42,7 +42,7 @@ class MeshRecord:
 
 
 class Dataset:
-    """A dataset folder. ``objects`` in manifest order; ``meshes`` the distorted records."""
+    """A dataset folder. ``objects`` sorted by name (dataset.json is key-sorted); ``meshes`` in build order."""
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
