@@ -218,8 +218,10 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
                          bt[i], low[i], high[i]))
         objects_info[obj]["sessions_with_choices"] = len(played)
     table = pd.DataFrame(rows, columns=COLUMNS)
-    return Scores(table, _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions,
-                                  status, per_session, objects_info), verdicts)
+    sidecar = _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions, status,
+                       per_session, objects_info)
+    sidecar["objects_without_scores"] = [o for o in object_order if o not in set(table.object)]
+    return Scores(table, sidecar, verdicts)
 
 
 def _finite(x) -> float | None:

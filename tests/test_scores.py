@@ -160,7 +160,10 @@ def test_dataset_check_names_the_bad_session(tmp_path):
     store = JudgmentStore(tmp_path / "j.sqlite", durable=False)
     subject = store.add_subject()
     play_random(store, subject, "cow", 0)
-    assert len(compute_scores(store, ds, bootstrap=0).table) == 28
+    result = compute_scores(store, ds, bootstrap=0)
+    assert len(result.table) == 28 and result.sidecar["objects_without_scores"] == []
+    assert compute_scores(store, fake_dataset(tmp_path / "ds2", ("cow", "pig")),
+                          bootstrap=0).sidecar["objects_without_scores"] == ["pig"]
     sid = store.start_session(subject, "cow", names("cow")[:27] + ["cow_impulse_9"], seed=0)
     with pytest.raises(ShapeGradingError, match=f"session {sid}: mesh 'cow_impulse_9' is not in dataset"):
         compute_scores(store, ds, bootstrap=0)
