@@ -80,29 +80,30 @@ def mixed_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.maximum(areas, floor)
 
 
+def _symmetric_sum(i: np.ndarray, j: np.ndarray, values: np.ndarray, n: int) -> sp.csr_matrix:
+    """Exactly symmetric (n, n) CSR matrix with values summed per unordered pair {i, j}, i ≠ j."""
+    keep = i != j                      # a face with a repeated vertex has no edge there
+    low, high = np.minimum(i, j)[keep], np.maximum(i, j)[keep]
+    upper = sp.coo_matrix((values[keep], (low, high)), shape=(n, n)).tocsr()   # sums duplicates
+    return (upper + upper.T).tocsr()
+
+
 def cotan_edge_weights(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
     """Symmetric sparse matrix of w_ij = ½|Σ cot θ| over the angles opposite edge ij."""
-    n = len(vertices)
     cot = corner_cotangents(vertices, faces)
     # The edge opposite corner c joins corners c+1 and c+2.
     i = np.roll(faces, -1, axis=1).ravel()
     j = np.roll(faces, -2, axis=1).ravel()
-    keep = i != j                      # a face with a repeated vertex has no edge there
-    i, j, c = i[keep], j[keep], cot.ravel()[keep]
-    summed = sp.coo_matrix((np.concatenate([c, c]), (np.concatenate([i, j]), np.concatenate([j, i]))),
-                           shape=(n, n)).tocsr()
-    summed.data = 0.5 * np.abs(summed.data)
-    return summed
+    weights = _symmetric_sum(i, j, cot.ravel(), len(vertices))
+    weights.data = 0.5 * np.abs(weights.data)
+    return weights
 
 
 def adjacency(faces: np.ndarray, n: int) -> sp.csr_matrix:
     """0/1 symmetric adjacency matrix of the mesh edges, shape (n, n)."""
-    i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
-    j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
-    keep = i != j
-    i, j = i[keep], j[keep]
-    a = sp.coo_matrix((np.ones(2 * len(i)), (np.concatenate([i, j]), np.concatenate([j, i]))),
-                      shape=(n, n)).tocsr()
+    i = faces.ravel()
+    j = np.roll(faces, -1, axis=1).ravel()
+    a = _symmetric_sum(i, j, np.ones(len(i)), n)
     a.data[:] = 1.0
     return a
 
@@ -121,9 +122,12 @@ def laplacian(mesh, operator: str = "cotan") -> sp.csr_matrix:
     """
     vertices, faces = mesh_arrays(mesh)
     if operator == "cotan":
-        inv_sqrt_area = 1.0 / np.sqrt(mixed_areas(vertices, faces))
-        scale = sp.diags(inv_sqrt_area)
-        return _graph_laplacian((scale @ cotan_edge_weights(vertices, faces) @ scale).tocsr())
+        areas = mixed_areas(vertices, faces)
+        weights = cotan_edge_weights(vertices, faces)
+        rows = np.repeat(np.arange(len(vertices)), np.diff(weights.indptr))
+        # A_i·A_j is commutative, so the scaled matrix stays exactly symmetric.
+        weights.data /= np.sqrt(areas[rows] * areas[weights.indices])
+        return _graph_laplacian(weights)
     if operator == "topology":
         return _graph_laplacian(adjacency(faces, len(vertices)))
     raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")

@@ -37,20 +37,35 @@ def difference_on_grid(test: Spectrum, reference: Spectrum) -> tuple[np.ndarray,
     """Merged sorted grid of both λ' sets and H = F̂' − F'_gt on it (SPEC §4.7).
 
     Each spectrum is linearly interpolated inside its own range and 0 outside; at its own grid
-    points it takes its own values (seed Eqs. 5, 7).
+    points it takes its own values (seed Eqs. 5, 7). Equal λ' values (a vertical stretch of a
+    curve, e.g. several exact zeros) are matched by their order of occurrence, so identical
+    spectra give H = 0 everywhere and swapping the spectra only flips the sign of H.
     """
     lam_t, amp_t = normalized_spectrum(test)
     lam_r, amp_r = normalized_spectrum(reference)
     merged = np.concatenate([lam_t, lam_r])
-    order = np.argsort(merged, kind="stable")
-    grid = merged[order]
-    position = np.empty_like(order)
-    position[order] = np.arange(len(order))           # grid index of every original point
-    on_test = np.interp(grid, lam_t, amp_t, left=0.0, right=0.0)
-    on_reference = np.interp(grid, lam_r, amp_r, left=0.0, right=0.0)
-    on_test[position[:len(lam_t)]] = amp_t
-    on_reference[position[len(lam_t):]] = amp_r
-    return grid, on_test - on_reference
+    occurrence = np.concatenate([_occurrence(lam_t), _occurrence(lam_r)])
+    source = np.repeat([0, 1], [len(lam_t), len(lam_r)])
+    order = np.lexsort((source, occurrence, merged))
+    grid, occurrence = merged[order], occurrence[order]
+    return grid, _values_at(grid, occurrence, lam_t, amp_t) - _values_at(grid, occurrence, lam_r, amp_r)
+
+
+def _occurrence(eigenvalues: np.ndarray) -> np.ndarray:
+    """0 for the first of equal eigenvalues, 1 for the second, ... (eigenvalues ascending)."""
+    return np.arange(len(eigenvalues)) - np.searchsorted(eigenvalues, eigenvalues, side="left")
+
+
+def _values_at(grid: np.ndarray, occurrence: np.ndarray, eigenvalues: np.ndarray,
+               amplitudes: np.ndarray) -> np.ndarray:
+    """The spectrum's polyline at the grid points: linear interpolation, 0 outside its range;
+    where a grid point equals some of its λ', the equal point of the same occurrence (clipped)."""
+    values = np.interp(grid, eigenvalues, amplitudes, left=0.0, right=0.0)
+    first = np.searchsorted(eigenvalues, grid, side="left")
+    count = np.searchsorted(eigenvalues, grid, side="right") - first
+    tied = count > 0
+    values[tied] = amplitudes[first[tied] + np.minimum(occurrence[tied], count[tied] - 1)]
+    return values
 
 
 def segment_areas(grid: np.ndarray, difference: np.ndarray) -> np.ndarray:

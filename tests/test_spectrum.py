@@ -1,0 +1,158 @@
+"""The exact spectrum engine (SPEC §4.4) against full dense scipy.linalg.eigh, and the vertex limit."""
+from __future__ import annotations
+
+import functools
+import importlib
+from pathlib import Path
+
+import fast_simplification
+import numpy as np
+import pymeshlab
+import pytest
+import scipy.linalg
+import trimesh
+
+from metrics import MeshTooLarge, Spectrum, laplacian, spectrum
+
+engine = importlib.import_module("metrics.spectrum")   # the module (metrics.spectrum is the function)
+
+SAMPLES = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes"
+
+
+@functools.lru_cache
+def bunny(vertices: int) -> trimesh.Trimesh:
+    mesh = trimesh.load(SAMPLES / "bunny.obj", force="mesh")
+    v, f = fast_simplification.simplify(mesh.vertices, mesh.faces,
+                                        target_reduction=1 - vertices / len(mesh.vertices))
+    return trimesh.Trimesh(v, f, process=False)
+
+
+def cube() -> trimesh.Trimesh:
+    mesh = trimesh.creation.box()
+    for _ in range(3):
+        mesh = mesh.subdivide()
+    return mesh
+
+
+def seed_tetrahedron() -> trimesh.Trimesh:
+    fold = np.arcsin(2 * np.sin(np.pi / 12))
+    s = np.sqrt(3) / 2
+    v = [[-s, 0, 0], [0, 0.5 * np.cos(fold), 0.5 * np.sin(fold)], [s, 0, 0],
+         [0, 0.5 * np.cos(fold), -0.5 * np.sin(fold)]]
+    return trimesh.Trimesh(v, [[1, 2, 0], [3, 0, 2], [0, 1, 3], [2, 3, 1]], process=False)
+
+
+MESHES = {
+    "sphere": lambda: trimesh.creation.icosphere(subdivisions=3),   # 642 vertices, degenerate
+    "cube": cube,                                                    # right angles: zero weights
+    "bunny": lambda: bunny(700),
+    "seed": seed_tetrahedron,
+}
+
+
+def dense_spectrum(mesh, operator):
+    """Reference: full dense eigendecomposition (divide and conquer) with eigenvectors."""
+    values, vectors = scipy.linalg.eigh(laplacian(mesh, operator).toarray(), driver="evd")
+    centred = mesh.vertices - mesh.vertices.mean(axis=0)
+    return np.maximum(values, 0), np.linalg.norm(vectors.T @ centred, axis=1)
+
+
+def assert_same_spectrum(fast: Spectrum, values, amplitudes, total):
+    """λ agree to 1e-9·max λ. With (near-)degenerate eigenvalues the individual eigenvectors are
+    not unique, but the projection onto each eigenspace is: eigenvalues closer than 1e-6·max λ to
+    their neighbour form a cluster, and per cluster sqrt(Σ F²) must agree to 1e-9·‖X‖ (‖X‖ =
+    sqrt(Σ_k F_k²), the norm of the centred coordinates)."""
+    scale = values.max()
+    assert np.abs(fast.eigenvalues - values).max() <= 1e-9 * scale
+    labels = np.concatenate([[0], np.cumsum(np.diff(values) > 1e-6 * scale)])
+    ours = np.sqrt(np.bincount(labels, weights=fast.amplitudes**2))
+    theirs = np.sqrt(np.bincount(labels, weights=amplitudes**2))
+    assert np.abs(ours - theirs).max() <= 1e-9 * total
+    return labels.max() + 1
+
+
+@pytest.mark.parametrize("name, operator", [(name, "cotan") for name in MESHES]
+                         + [("sphere", "topology"), ("cube", "topology")])
+def test_fast_path_matches_dense_eigh(name, operator):
+    mesh = MESHES[name]()
+    values, amplitudes = dense_spectrum(mesh, operator)
+    total = np.linalg.norm(mesh.vertices - mesh.vertices.mean(axis=0))
+    fast = spectrum(mesh, operator)
+    clusters = assert_same_spectrum(fast, values, amplitudes, total)
+    if name == "sphere":
+        assert clusters < len(values) - 100      # the test really exercises degenerate clusters
+
+
+def test_mrrr_fallback_matches_dense_eigh(monkeypatch):
+    def failing(*args):
+        raise np.linalg.LinAlgError("forced")
+
+    monkeypatch.setattr(engine, "_tridiagonal_projections", failing)
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    values, amplitudes = dense_spectrum(mesh, "cotan")
+    total = np.linalg.norm(mesh.vertices - mesh.vertices.mean(axis=0))
+    assert_same_spectrum(spectrum(mesh), values, amplitudes, total)
+
+
+def test_spectrum_properties():
+    mesh = bunny(700)
+    spec = spectrum(mesh)
+    centred = mesh.vertices - mesh.vertices.mean(axis=0)
+    assert len(spec.eigenvalues) == len(mesh.vertices)
+    assert (np.diff(spec.eigenvalues) >= 0).all() and spec.eigenvalues.min() >= 0
+    assert spec.eigenvalues[0] <= 1e-12 * spec.eigenvalues[-1]
+    # Parseval: the projections on an orthonormal basis keep the signal's energy; F_0 = 0.
+    assert np.isclose((spec.amplitudes**2).sum(), (centred**2).sum(), rtol=1e-12)
+    assert spec.amplitudes[0] <= 1e-12 * np.linalg.norm(centred)
+    assert not spec.eigenvalues.flags.writeable
+
+
+def test_spectrum_is_invariant_to_rigid_motion():
+    mesh = bunny(700)
+    rotation = trimesh.transformations.random_rotation_matrix(np.random.default_rng(3).random(3))
+    moved = mesh.copy()   # bunny() is cached: never modify its result in place
+    moved.apply_transform(rotation)
+    moved.apply_translation([5.0, -2.0, 1.0])
+    a, b = spectrum(mesh), spectrum(moved)
+    assert np.allclose(a.eigenvalues, b.eigenvalues, rtol=0, atol=1e-9 * a.eigenvalues.max())
+    assert np.allclose(a.amplitudes, b.amplitudes, rtol=0, atol=1e-7 * a.amplitudes.max())
+
+
+def test_raw_arrays_are_accepted():
+    mesh = trimesh.creation.icosphere(subdivisions=1)
+    a, b = spectrum(mesh), spectrum((mesh.vertices.tolist(), mesh.faces.tolist()))
+    assert np.array_equal(a.eigenvalues, b.eigenvalues) and np.array_equal(a.amplitudes, b.amplitudes)
+
+
+def test_too_many_vertices_is_refused_before_any_allocation(monkeypatch):
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the Laplacian was built for a refused mesh")
+
+    monkeypatch.setattr(engine, "laplacian", must_not_run)
+    n = 20_001
+    huge = (np.random.default_rng(0).random((n, 3)), np.array([[0, 1, 2]]))
+    with pytest.raises(MeshTooLarge) as info:
+        spectrum(huge)
+    message = str(info.value)
+    assert "20001 vertices" in message and "20000" in message
+    assert f"{2 * n**2 * 8 / 1e9:.1f} GB" in message and "min" in message
+    assert "max_vertices" in message and "SHAPE_GRADING_MAX_VERTICES" in message
+
+
+def test_vertex_limit_from_argument_and_environment(monkeypatch):
+    mesh = trimesh.creation.icosphere(subdivisions=1)       # 42 vertices
+    with pytest.raises(MeshTooLarge):
+        spectrum(mesh, max_vertices=41)
+    assert len(spectrum(mesh, max_vertices=42).eigenvalues) == 42
+    monkeypatch.setenv("SHAPE_GRADING_MAX_VERTICES", "41")
+    with pytest.raises(MeshTooLarge, match="limit of 41"):
+        spectrum(mesh)
+    assert len(spectrum(mesh, max_vertices=100).eigenvalues) == 42   # the argument wins
+    monkeypatch.setenv("SHAPE_GRADING_MAX_VERTICES", "many")
+    with pytest.raises(ValueError, match="SHAPE_GRADING_MAX_VERTICES"):
+        spectrum(mesh)
+
+
+def test_unknown_operator_is_rejected():
+    with pytest.raises(ValueError, match="operator"):
+        spectrum(trimesh.creation.icosphere(subdivisions=1), "spectral")
