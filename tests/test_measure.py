@@ -1,4 +1,6 @@
 """``shape-grading measure``: tidy table, knot masses, resume, failures, local vs Dask."""
+import contextlib
+import io
 import json
 import shutil
 
@@ -12,7 +14,7 @@ from shape_grading.errors import ShapeGradingError
 from shape_grading.executors import make_executor
 from shape_grading.measure import COLUMNS, KNOT_COLUMNS, measure
 
-FAST = "chamfer,fscore,iou,uhd,hausdorff,saucd,saucd_topo"
+SAMPLES = 3000  # surface samples per mesh in these tests (the default is 30000)
 
 
 def small_copy(dataset, dest, meshes=3):
@@ -28,26 +30,38 @@ def small_copy(dataset, dest, meshes=3):
     return dest
 
 
+@pytest.fixture(scope="module")
+def local_run(quick_dataset, tmp_path_factory):
+    """``shape-grading measure`` with every metric on the quick dataset (local pool, 2 workers)."""
+    out = tmp_path_factory.mktemp("measure_local") / "metrics.csv"
+    printed = io.StringIO()
+    with pytest.MonkeyPatch.context() as env, contextlib.redirect_stdout(printed):
+        env.delenv("SHAPE_GRADING_SSFID_WEIGHTS", raising=False)
+        status = cli.main(["measure", "--dataset", str(quick_dataset), "--out", str(out),
+                           "--jobs", "2", "--samples", str(SAMPLES)])
+    return status, out, printed.getvalue()
+
+
 @pytest.mark.slow
-def test_measure_all_metrics_on_quick_dataset(quick_dataset, tmp_path, monkeypatch, capsys):
+def test_measure_all_metrics_on_quick_dataset(local_run, quick_dataset):
     """Every metric × every mesh; only ssfid is unavailable (no weights), exit status 0."""
-    monkeypatch.delenv("SHAPE_GRADING_SSFID_WEIGHTS", raising=False)
-    out = tmp_path / "m" / "metrics.csv"
-    status = cli.main(["measure", "--dataset", str(quick_dataset), "--out", str(out),
-                       "--jobs", "2", "--samples", "5000"])
+    status, out, printed = local_run
     assert status == 0
+    assert "0 failed, 56 unavailable" in printed
     table = pd.read_csv(out, keep_default_na=False, na_values={"value": [""]})
     assert list(table.columns) == COLUMNS
     assert len(table) == 2 * 28 * len(metrics.METRICS)
-    assert table.equals(table.sort_values(["object", "kind", "level", "metric"]).reset_index(drop=True))
+    key = ["object", "kind", "level", "metric"]
+    assert table.equals(table.sort_values(key).reset_index(drop=True))
     parquet = pd.read_parquet(out.with_suffix(".parquet"))
     assert np.array_equal(parquet["value"], table["value"], equal_nan=True)
+    assert parquet[key].equals(table[key])
     bad = table[table["error"] != ""]
     assert set(bad["metric"]) == {"ssfid"} and len(bad) == 56
     assert bad["error"].str.startswith("unavailable:").all() and bad["value"].isna().all()
     good = table[table["error"] == ""]
     assert np.isfinite(good["value"]).all()
-    # the weighted SAUCD with all-ones weights is plain SAUCD, and the file says so
+    # the weighted SAUCD with all-ones weights is plain SAUCD, and measure.json says so
     pivot = good.pivot_table(index=["object", "kind", "level"], columns="metric", values="value")
     assert np.allclose(pivot["saucd_weighted"], pivot["saucd"], rtol=1e-9)
     info = json.loads((out.parent / "measure.json").read_text())
@@ -59,26 +73,24 @@ def test_measure_all_metrics_on_quick_dataset(quick_dataset, tmp_path, monkeypat
     # plain SAUCD = sum of the knot masses (all-ones weights, SPEC §4.8)
     sums = knots.groupby(["object", "kind", "level"])["value"].sum()
     assert np.allclose(sums.to_numpy(), pivot["saucd"].to_numpy(), rtol=1e-9)
-    assert "0 failed, 56 unavailable" in capsys.readouterr().out
-    assert (quick_dataset / "cache" / "spectra").is_dir()  # default spectrum cache was used
+    assert any((quick_dataset / "cache" / "spectra").iterdir())  # the default spectrum cache
 
 
 @pytest.mark.slow
-def test_local_and_dask_give_the_same_table(quick_dataset, tmp_path):
-    """The same table (values equal) from the local pool and a two-worker Dask LocalCluster."""
-    tables = {}
-    for executor in ("local", "dask"):
-        csv = measure(quick_dataset, metrics=FAST, out=tmp_path / executor / "metrics.csv",
-                      jobs=2, executor=executor, samples=3000, progress=False,
-                      cache_dir=tmp_path / executor / "spectra")  # each run computes its spectra
-        tables[executor] = pd.read_parquet(csv.with_suffix(".parquet"))
-    local, dask = tables["local"], tables["dask"]
-    assert len(local) == 2 * 28 * 7 and (local["error"] == "").all()
-    key = ["object", "kind", "level", "metric"]
-    assert local[key].equals(dask[key])
-    assert np.array_equal(local["value"].to_numpy(), dask["value"].to_numpy())
-    knots = [pd.read_parquet(tmp_path / e / "knot_masses.parquet") for e in ("local", "dask")]
+def test_local_and_dask_give_the_same_table(local_run, quick_dataset, tmp_path):
+    """The same table (values equal) from the local pool and a two-worker Dask LocalCluster
+    (with its own spectrum cache, so it recomputes every spectrum)."""
+    _, out, _ = local_run
+    csv = measure(quick_dataset, out=tmp_path / "metrics.csv", jobs=2, executor="dask",
+                  samples=SAMPLES, progress=False, cache_dir=tmp_path / "spectra")
+    local, dask = pd.read_parquet(out.with_suffix(".parquet")), pd.read_parquet(csv.with_suffix(".parquet"))
+    columns = ["object", "kind", "level", "metric", "error"]
+    assert len(dask) == 2 * 28 * len(metrics.METRICS)
+    assert local[columns].equals(dask[columns])
+    assert np.array_equal(local["value"].to_numpy(), dask["value"].to_numpy(), equal_nan=True)
+    knots = [pd.read_parquet(p.parent / "knot_masses.parquet") for p in (out, csv)]
     assert knots[0].equals(knots[1])
+    assert json.loads((tmp_path / "measure.json").read_text())["executor"] == "dask"
 
 
 def test_resume_keeps_finished_cells_and_recomputes_the_rest(quick_dataset, tmp_path):
