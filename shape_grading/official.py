@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ from .dataset import FORMAT, mesh_name
 from .errors import ShapeGradingError
 from .fileio import sha256_file, write_bytes, write_json, write_text
 from .meshio import load_mesh, save_ply
+from .published import PublishedFormatError, read_user_study_stats
 
 REFERENCE_DIR = Path("user_study_mesh/ori_mesh")
 DISTORTED_DIR = Path("user_study_mesh/distorted_mesh")
@@ -94,30 +94,27 @@ def load_official(root: str | Path) -> OfficialRelease:
 
 
 def _read_stats(path: Path, references: dict[str, Path]) -> dict[tuple[str, str, int], float]:
+    """The published scores, checked to cover exactly the release's objects × 28 meshes."""
     try:
-        stats = json.loads(path.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise OfficialError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(stats, dict):
-        raise OfficialError(f"{path}: expected {{object: {{\"miu\": {{...}}}}}}")
-    for obj in stats:
+        table = read_user_study_stats(path)
+    except PublishedFormatError as exc:
+        raise OfficialError(str(exc)) from None
+    scores = {(r.object, r.kind, r.level): r.miu for r in table.itertuples(index=False)}
+    for obj in dict.fromkeys(table.object):
         if obj not in references:
             raise OfficialError(f"{path}: object {obj!r} has scores but no reference mesh")
-    scores: dict[tuple[str, str, int], float] = {}
+    expected = {(obj, kind, level) for obj in references for kind in KINDS for level in LEVELS}
     for obj in references:
-        miu = stats.get(obj, {}).get("miu") if isinstance(stats.get(obj), dict) else None
-        if not isinstance(miu, dict):
+        if not any(key[0] == obj for key in scores):
             raise OfficialError(f"{path}: no \"miu\" scores for object {obj!r}")
         for kind in KINDS:
             for level in LEVELS:
-                label = f"{kind}_{level}"
-                value = miu.get(label)
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise OfficialError(f"{path}: {obj}.miu.{label}: expected a number, got {value!r}")
-                scores[(obj, kind, level)] = float(value)
-        extra = sorted(set(miu) - {f"{k}_{lv}" for k in KINDS for lv in LEVELS})
-        if extra:
-            raise OfficialError(f"{path}: {obj}.miu.{extra[0]}: unknown mesh")
+                if (obj, kind, level) not in scores:
+                    raise OfficialError(f"{path}: {obj}.miu.{kind}_{level}: missing")
+    extra = sorted(set(scores) - expected)
+    if extra:
+        obj, kind, level = extra[0]
+        raise OfficialError(f"{path}: {obj}.miu.{kind}_{level}: unknown mesh")
     return scores
 
 

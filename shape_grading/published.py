@@ -225,7 +225,7 @@ def read_user_study_stats(path: str | Path) -> pd.DataFrame:
             if m is None:
                 raise PublishedFormatError(f"{path}: {obj}: key {key!r} is not '{{kind}}_{{level}}'")
             if isinstance(score, bool) or not isinstance(score, (int, float)) or not math.isfinite(score):
-                raise PublishedFormatError(f"{path}: {obj}.{key}: score must be a finite number, got {score!r}")
+                raise PublishedFormatError(f"{path}: {obj}.miu.{key}: expected a finite number, got {score!r}")
             rows.append((obj, m["kind"], int(m["level"]), float(score)))
     return pd.DataFrame(rows, columns=["object", "kind", "level", "miu"])
 

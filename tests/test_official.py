@@ -111,7 +111,7 @@ def _break(release, how):
     ("no stats", r"user_study_stats\.json: file not found"),
     ("no folder", r"ori_mesh: folder not found"),
     ("stats lack object", r"user_study_stats\.json: no \"miu\" scores for object 'plant'"),
-    ("bad score", r"user_study_stats\.json: animal\.miu\.impulse_2: expected a number, got 'high'"),
+    ("bad score", r"user_study_stats\.json: animal\.miu\.impulse_2: expected a finite number, got 'high'"),
 ])
 def test_broken_release_is_refused_before_writing(release, tmp_path, how, message):
     _break(release, how)
