@@ -205,57 +205,119 @@ def _versions() -> dict:
     return out
 
 
-def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", scheduler=None,
-            saucd_weights=None, ssfid_weights=None, samples=DEFAULT_SAMPLES, seed=DEFAULT_SEED,
-            cache_dir=None, progress=True) -> Path:
-    """Measure a dataset folder; returns the path of the metrics CSV (see module docstring)."""
-    import metrics as metric_lib
-
-    started = time.perf_counter()
-    dataset = Dataset(dataset_dir)
-    names = parse_metrics(metrics)
-    if executor not in EXECUTORS:
-        raise ShapeGradingError(f"unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
-    csv = Path(out) if out else dataset.root / "measure" / "metrics.csv"
-    knots_csv = csv.parent / "knot_masses.csv"
-    info_path = csv.parent / "measure.json"
-    cache_dir = Path(cache_dir or os.environ.get(CACHE_ENV) or dataset.root / "cache" / "spectra")
+def _options(names, samples, seed, saucd_weights, ssfid_weights) -> tuple[dict, dict]:
+    """Per-metric keyword options, and the settings each metric's values depend on (for resume;
+    weights files are identified by their sha256)."""
+    import metrics
 
     weights = None
     if saucd_weights is not None:
         if not Path(saucd_weights).is_file():
             raise ShapeGradingError(f"{saucd_weights}: SAUCD weights file not found")
         try:
-            weights = np.asarray(metric_lib.load_weights(saucd_weights), dtype=np.float64)
+            weights = np.asarray(metrics.load_weights(saucd_weights), dtype=np.float64)
         except Exception as exc:
             raise ShapeGradingError(f"{saucd_weights}: not a weights file ({exc})") from None
-    ssfid_weights = ssfid_weights or os.environ.get("SHAPE_GRADING_SSFID_WEIGHTS") or None
-    options = {"chamfer": {"samples": samples, "seed": seed},
-               "ssfid": {} if ssfid_weights is None else {"weights": str(ssfid_weights)},
-               "saucd_weighted": {} if weights is None else {"weights": weights}}
-    for name in ("fscore", "uhd", "hausdorff"):
-        options[name] = options["chamfer"]
-    options = {n: options.get(n, {}) for n in names}
-    settings = {n: {k: v for k, v in options[n].items() if k != "weights"} for n in names}
-    if "ssfid" in settings:
-        settings["ssfid"]["weights"] = _fingerprint(ssfid_weights)
-    if "saucd_weighted" in settings:
-        settings["saucd_weighted"]["weights"] = _fingerprint(saucd_weights)
+    sampling = {"samples": int(samples), "seed": int(seed)}
+    options = {n: {} for n in names}
+    settings = {n: {} for n in names}
+    for name in set(names) & {"chamfer", "fscore", "uhd", "hausdorff"}:
+        options[name], settings[name] = sampling, sampling
+    if "ssfid" in names:
+        options["ssfid"] = {} if ssfid_weights is None else {"weights": str(ssfid_weights)}
+        settings["ssfid"] = {"weights": _fingerprint(ssfid_weights)}
+    if "saucd_weighted" in names:
+        options["saucd_weighted"] = {} if weights is None else {"weights": weights}
+        settings["saucd_weighted"] = {"weights": _fingerprint(saucd_weights)}
+    return options, settings
 
-    # resume: keep finished cells whose settings match
+
+def _finished(csv: Path, info_path: Path, settings: dict) -> tuple[dict, dict]:
+    """Cells (key → row) of an earlier run without error and with the same settings, and its
+    complete knot-mass sets (key → 20 values)."""
     previous = json.loads(info_path.read_text()) if info_path.is_file() else {}
-    same = {n for n in names if previous.get("settings", {}).get(n) == settings[n]}
+    same = [n for n in settings if previous.get("settings", {}).get(n) == settings[n]]
     old = _read_table(csv.with_suffix(".parquet"), COLUMNS)
     old = old[old["metric"].isin(same) & (old["error"] == "")]
     cells = {(r.object, r.kind, int(r.level), r.metric): r._asdict()
              for r in old.itertuples(index=False)}
-    old_knots = _read_table(knots_csv.with_suffix(".parquet"), KNOT_COLUMNS)
-    knot_rows = {}
-    for (o, k, lv), group in old_knots.groupby(["object", "kind", "level"]):
+    knots = {}
+    old_knots = _read_table(csv.parent.joinpath("knot_masses.parquet"), KNOT_COLUMNS)
+    for (obj, kind, level), group in old_knots.groupby(["object", "kind", "level"]):
         if len(group) == N_KNOTS:
-            knot_rows[(o, k, int(lv))] = group.sort_values("k")["value"].tolist()
-    want_knots = any(n in SAUCD_OPERATORS for n in names)
+            knots[(obj, kind, int(level))] = group.sort_values("k")["value"].tolist()
+    return cells, knots
 
+
+def _run(tasks, pool, limit: int, cache_dir: Path, on_result) -> None:
+    """Reference spectra first (one task per object that needs them), then its mesh tasks with
+    the spectra attached; at most ``limit`` mesh tasks in flight. ``on_result(task, rows, knots)``
+    is called in the caller's process as each mesh finishes."""
+    operators: dict = {}  # object -> spectrum operators its tasks need
+    for task in tasks:
+        ops = {SAUCD_OPERATORS[n] for n in task.metrics if n in SAUCD_OPERATORS}
+        if task.knots:
+            ops.add("cotan")
+        operators.setdefault(task.record.object, set()).update(ops)
+    waiting: dict = {}  # object -> its mesh tasks, until the reference spectra arrive
+    ready = deque()
+    for task in tasks:
+        if operators[task.record.object]:
+            waiting.setdefault(task.record.object, []).append(task)
+        else:
+            ready.append(task)
+    running = {pool.submit(reference_spectra, waiting[obj][0].reference_path,
+                           sorted(operators[obj]), cache_dir): obj for obj in waiting}
+    while running or ready:
+        while ready and len(running) - len(waiting) < limit:
+            task = ready.popleft()
+            running[pool.submit(measure_mesh, task)] = task
+        done, _ = wait(running, return_when=FIRST_COMPLETED)
+        for future in done:
+            item = running.pop(future)
+            if isinstance(item, str):  # an object's reference spectra
+                try:
+                    spectra = future.result()
+                except Exception as exc:
+                    text = f"reference spectra: {_error_text(exc)}"
+                    spectra = {op: text for op in operators[item]}
+                for task in waiting[item]:
+                    task.reference_spectra = spectra
+                ready.extend(waiting.pop(item))
+                continue
+            try:
+                rows, knots = future.result()
+            except Exception as exc:  # the worker died, or the task could not be sent
+                rec = item.record
+                rows = [{"object": rec.object, "kind": rec.kind, "level": rec.level, "metric": n,
+                         "value": np.nan, "seconds": 0.0, "error": f"worker: {_error_text(exc)}"}
+                        for n in item.metrics]
+                knots = None
+            on_result(item, rows, knots)
+
+
+def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", scheduler=None,
+            saucd_weights=None, ssfid_weights=None, samples=DEFAULT_SAMPLES, seed=DEFAULT_SEED,
+            cache_dir=None, progress=True) -> Path:
+    """Measure a dataset folder; returns the path of the metrics CSV (see module docstring).
+
+    The table holds the metrics asked for: cells of other metrics from an earlier run into the
+    same folder are dropped, finished cells of the asked ones are kept."""
+    import metrics as metric_lib
+
+    started = time.perf_counter()
+    dataset = Dataset(dataset_dir)
+    names = parse_metrics(metrics)
+    if executor not in EXECUTORS:
+        raise ShapeGradingError(
+            f"unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
+    csv = Path(out) if out else dataset.root / "measure" / "metrics.csv"
+    cache_dir = Path(cache_dir or os.environ.get(CACHE_ENV) or dataset.root / "cache" / "spectra")
+    ssfid_weights = ssfid_weights or os.environ.get("SHAPE_GRADING_SSFID_WEIGHTS") or None
+    options, settings = _options(names, samples, seed, saucd_weights, ssfid_weights)
+    cells, knot_rows = _finished(csv, csv.parent / "measure.json", settings)
+
+    want_knots = any(n in SAUCD_OPERATORS for n in names)
     tasks = []
     for rec in dataset.meshes:
         todo = [n for n in names if (rec.object, rec.kind, rec.level, n) not in cells]
@@ -263,25 +325,16 @@ def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", s
         if todo or knots:
             tasks.append(MeshTask(rec, dataset.reference_path(rec.object), todo,
                                   {n: options[n] for n in todo}, knots, cache_dir))
-    operators = {}  # object -> operators its tasks need
-    for task in tasks:
-        ops = {SAUCD_OPERATORS[n] for n in task.metrics if n in SAUCD_OPERATORS}
-        ops |= {"cotan"} if task.knots else set()
-        operators.setdefault(task.record.object, set()).update(ops)
 
-    def tables():
+    def write(complete: bool) -> None:
         table = _frame(list(cells.values()), COLUMNS, ["object", "kind", "level", "metric"])
         knot_table = _frame([{"object": o, "kind": k, "level": lv, "k": i, "value": b}
                              for (o, k, lv), bs in knot_rows.items() for i, b in enumerate(bs)],
                             KNOT_COLUMNS, ["object", "kind", "level", "k"])
-        return table, knot_table
-
-    def write(complete: bool):
-        table, knot_table = tables()
         _write_table(table, csv)
-        _write_table(knot_table, knots_csv)
+        _write_table(knot_table, csv.parent / "knot_masses.csv")
         errors = table["error"]
-        write_json(info_path, {
+        write_json(csv.parent / "measure.json", {
             "format": "shape-grading-measure/1",
             "dataset": str(dataset.root),
             "complete": complete,
@@ -292,70 +345,46 @@ def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", s
             "ssfid_weights": str(ssfid_weights) if ssfid_weights is not None else None,
             "spectrum_cache": str(cache_dir),
             "executor": executor,
-            "jobs": jobs or default_jobs(),
+            "scheduler": scheduler,
+            "jobs": jobs or (None if scheduler else default_jobs()),
             "cells": int(len(table)),
-            "failed_cells": int(((errors != "") & ~errors.str.startswith(UNAVAILABLE)).sum()),
+            "failed_cells": int(len(failed_cells(table))),
             "unavailable_cells": int(errors.str.startswith(UNAVAILABLE).sum()),
             "elapsed_seconds": round(time.perf_counter() - started, 3),
             "versions": _versions(),
         })
 
-    if tasks:
-        bar = tqdm(total=len(tasks), desc="measure", unit="mesh", disable=not progress,
-                   file=sys.stderr)
-        last_write = time.perf_counter()
-        try:
-            with make_executor(executor, jobs, scheduler) as pool:
-                # at most `limit` tasks in flight (the local pool and the in-process runner would
-                # otherwise take every task at once); Dask schedules the whole run itself
-                limit = len(tasks) if executor == "dask" else 2 * (jobs or default_jobs())
-                waiting = {}  # object -> its mesh tasks, until its reference spectra arrive
-                ready = deque()
-                for task in tasks:
-                    if operators[task.record.object]:
-                        waiting.setdefault(task.record.object, []).append(task)
-                    else:
-                        ready.append(task)
-                running = {pool.submit(reference_spectra, dataset.reference_path(obj),
-                                       sorted(operators[obj]), cache_dir): obj for obj in waiting}
-                while running or ready:
-                    while ready and len(running) - len(waiting) < limit:  # mesh tasks in flight
-                        task = ready.popleft()
-                        running[pool.submit(measure_mesh, task)] = task
-                    done, _ = wait(running, return_when=FIRST_COMPLETED)
-                    for future in done:
-                        item = running.pop(future)
-                        if isinstance(item, str):  # an object's reference spectra
-                            try:
-                                spectra = future.result()
-                            except Exception as exc:
-                                spectra = {op: f"reference spectra: {_error_text(exc)}"
-                                           for op in operators[item]}
-                            for task in waiting[item]:
-                                task.reference_spectra = spectra
-                            ready.extend(waiting.pop(item))
-                            continue
-                        rec = item.record
-                        try:
-                            rows, knots = future.result()
-                        except Exception as exc:  # the worker itself died or could not unpickle
-                            rows = [{"object": rec.object, "kind": rec.kind, "level": rec.level,
-                                     "metric": n, "value": np.nan, "seconds": 0.0,
-                                     "error": f"worker: {_error_text(exc)}"} for n in item.metrics]
-                            knots = None
-                        for row in rows:
-                            cells[(rec.object, rec.kind, rec.level, row["metric"])] = row
-                        if knots is not None:
-                            knot_rows[(rec.object, rec.kind, rec.level)] = knots
-                        bar.update(1)
-                    if time.perf_counter() - last_write > _WRITE_EVERY:
-                        write(complete=False)
-                        last_write = time.perf_counter()
-        except BaseException:  # interrupted: keep what is finished
+    # first write: the table and measure.json agree on the settings before any new cell lands
+    write(complete=not tasks)
+    if not tasks:
+        return csv
+    bar = tqdm(total=len(tasks), desc="measure", unit="mesh", disable=not progress,
+               file=sys.stderr)
+    last_write = time.perf_counter()
+
+    def on_result(task, rows, knots):
+        nonlocal last_write
+        rec = task.record
+        for row in rows:
+            cells[(rec.object, rec.kind, rec.level, row["metric"])] = row
+        if knots is not None:
+            knot_rows[(rec.object, rec.kind, rec.level)] = knots
+        bar.update(1)
+        if time.perf_counter() - last_write > _WRITE_EVERY:
             write(complete=False)
-            raise
-        finally:
-            bar.close()
+            last_write = time.perf_counter()
+
+    # the local pool and the in-process runner get 2 tasks per worker at a time (so results
+    # and table rewrites arrive as work finishes); Dask schedules the whole run itself
+    limit = len(tasks) if executor == "dask" else 2 * (jobs or default_jobs())
+    try:
+        with make_executor(executor, jobs, scheduler) as pool:
+            _run(tasks, pool, limit, cache_dir, on_result)
+    except BaseException:  # interrupted or failed: keep what is finished
+        write(complete=False)
+        raise
+    finally:
+        bar.close()
     write(complete=True)
     return csv
 

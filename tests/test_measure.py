@@ -144,3 +144,26 @@ def test_local_workers_get_a_share_of_the_blas_threads():
         value = pool.submit(os.getenv, "OMP_NUM_THREADS").result()
     assert value == str(max(1, len(os.sched_getaffinity(0)) // 2))
     assert os.environ.get("OMP_NUM_THREADS") == before  # the parent's environment is restored
+
+
+def test_reference_spectra_are_computed_once_per_run(quick_dataset, tmp_path, monkeypatch):
+    """With 3 meshes of one object: the reference's cotan and topology spectra are requested
+    once each (then passed to every mesh task), each distorted mesh's once per operator."""
+    from metrics.distance import mesh_digest
+    from shape_grading.dataset import Dataset
+
+    data = small_copy(quick_dataset, tmp_path / "data")
+    calls = []
+    original = metrics.SpectrumCache.get_or_compute
+
+    def counting(self, mesh, operator="cotan", **kw):
+        calls.append((mesh_digest(mesh), operator))
+        return original(self, mesh, operator, **kw)
+
+    monkeypatch.setattr(metrics.SpectrumCache, "get_or_compute", counting)
+    measure(data, metrics="saucd,saucd_topo,saucd_weighted", jobs=1, progress=False,
+            cache_dir=tmp_path / "spectra")  # jobs=1 runs in this process: the patch applies
+    ds = Dataset(data)
+    ref = mesh_digest(ds.reference(ds.objects[0]))
+    assert sorted(op for digest, op in calls if digest == ref) == ["cotan", "topology"]
+    assert len(calls) == 2 + 3 * 2
