@@ -106,8 +106,13 @@ def _paired_tests(bench: Benchmark, tidy: pd.DataFrame) -> pd.DataFrame:
 
 
 def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: int = 1000,
-           seed: int = 0, contact_sheets: bool = True, progress: bool = True) -> Path:
-    """Write the report into ``out``; return the path of its ``index.html``."""
+           seed: int = 0, contact_sheets: bool = True, progress: bool = True,
+           draw: bool = True) -> Path:
+    """Write the report into ``out``; return the path of its ``index.html``.
+
+    ``draw=False`` skips every figure (tables and page only); ``contact_sheets=False`` only the
+    rendered contact sheets.
+    """
     started = time.perf_counter()
     ds = Dataset(dataset)
     out = Path(out)
@@ -139,13 +144,17 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
 
     fig_dir = out / "figures"
     problems = []
-    figures.average_srocc(tidy, fig_dir / "average_srocc.png", labels, note or "")
     weights_doc = None
     if weights_dir is not None and (weights_dir / "weights.json").is_file():
         weights_doc = json.loads((weights_dir / "weights.json").read_text())
-        figures.weights_figure(weights_doc, fig_dir / "weights.png")
+    if draw:
+        figures.average_srocc(tidy, fig_dir / "average_srocc.png", labels, note or "")
+        if weights_doc is not None:
+            figures.weights_figure(weights_doc, fig_dir / "weights.png")
+    contact_sheets = contact_sheets and draw
     cache_dir = info.get("spectrum_cache") or ds.root / "cache" / "spectra"
-    for obj in tqdm(ds.objects, desc="report figures", unit="object", disable=not progress):
+    for obj in tqdm(ds.objects if draw else [], desc="report figures", unit="object",
+                    disable=not progress):
         figures.scatter_object(bench, obj, fig_dir / f"scatter_{obj}.png", labels, note or "")
         try:
             figures.spectra_object(ds, obj, fig_dir / f"spectra_{obj}.png", cache_dir=cache_dir)
@@ -167,7 +176,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     write_json(out / "report.json", summary)
     index = out / "index.html"
     write_text(index, _page(ds, tidy, labels, note, simulation, written, kinds, paired,
-                            weights_doc, counts, summary, contact_sheets))
+                            weights_doc, counts, summary, draw, contact_sheets))
     return index
 
 
@@ -193,7 +202,7 @@ img{max-width:100%;border:1px solid #eee}"""
 
 
 def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_doc, counts,
-          summary, contact_sheets) -> str:
+          summary, draw, contact_sheets) -> str:
     def rel(path):
         return escape(str(Path(path).relative_to(Path(written[HEADLINE]["md"]).parent.parent)))
 
@@ -225,7 +234,8 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
     parts.append("<h2>Average SROCC with 95 % bootstrap intervals</h2>"
                  "<p class=small>Meshes resampled with replacement within each object "
                  f"({summary['bootstrap']['replicates']} replicates, seed "
-                 f"{summary['bootstrap']['seed']}).</p><img src='figures/average_srocc.png'>")
+                 f"{summary['bootstrap']['seed']}).</p>"
+                 + ("<img src='figures/average_srocc.png'>" if draw else ""))
     parts.append("<h2>Paired bootstrap tests (average SROCC)</h2><p class=small>Cell (row a, "
                  "column b): one-sided p-value that a beats b, from the same resamples.</p>")
     if len(paired):
@@ -254,16 +264,17 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
                 for k in grid.columns) + "</tr>" for m in grid.index)
         parts.append(f"<table><tr><th>metric</th>{head}</tr>{body}</table>")
     if weights_doc is not None:
-        parts.append("<h2>Learned weights (human-adjusted SAUCD)</h2><img src='figures/"
-                     "weights.png'><table><tr><th>held-out object</th><th>SROCC weighted</th>"
+        parts.append("<h2>Learned weights (human-adjusted SAUCD)</h2>"
+                     + ("<img src='figures/weights.png'>" if draw else "")
+                     + "<table><tr><th>held-out object</th><th>SROCC weighted</th>"
                      "<th>SROCC plain SAUCD</th></tr>")
         for obj, fold in weights_doc.get("looo", {}).items():
             w = (fold.get("heldout") or {}).get("srocc")
             p = (fold.get("heldout_saucd") or {}).get("srocc")
             parts.append(f"<tr><th>{escape(obj)}</th><td>{_fmt(w)}</td><td>{_fmt(p)}</td></tr>")
         parts.append("</table>")
-    parts.append("<h2>Per object</h2>")
-    for obj in ds.objects:
+    parts.append("<h2>Per object</h2>" if draw else "")
+    for obj in ds.objects if draw else []:
         parts.append(f"<h3>{escape(obj)}</h3><img src='figures/scatter_{escape(obj)}.png'>"
                      f"<img src='figures/spectra_{escape(obj)}.png'>")
         if contact_sheets:
@@ -294,10 +305,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     parser.add_argument("--no-contact-sheets", action="store_true",
                         help="skip rendering the contact sheets")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="tables and page only, no figures")
 
 
 def main(args) -> int:
     index = report(args.dataset, args.out, args.measure, args.scores, args.weights_dir,
-                   args.bootstrap, args.seed, not args.no_contact_sheets)
+                   args.bootstrap, args.seed, not args.no_contact_sheets,
+                   draw=not args.no_figures)
     print(index)
     return 0

@@ -31,6 +31,7 @@ from .fileio import write_json
 from .report import SIMULATION_FILE
 from .train import DEFAULT_EPSILON, HELDOUT_FILE
 
+SOURCE_FILE = "source.json"  # which judgment database state the scores were computed from
 PROFILES = {"quick": {"subjects": 4, "bootstrap": 200},
             "default": {"subjects": 12, "bootstrap": 1000}}
 
@@ -51,10 +52,16 @@ def _json(path: Path) -> dict:
         return {}
 
 
-def _complete_sessions(db: Path) -> int:
+def _database_state(db: Path) -> tuple[int, str]:
+    """(complete sessions, fingerprint of every session's state) of a judgment database.
+
+    File times are no guide: opening an SQLite database may checkpoint its journal.
+    """
     from .store import JudgmentStore
 
-    return sum(1 for s in JudgmentStore(db).sessions() if s["complete"])
+    sessions = JudgmentStore(db).sessions()
+    state = [[s["id"], s["status"], s["n_judgments"], s.get("accepted")] for s in sessions]
+    return sum(s["complete"] for s in sessions), json.dumps(state)
 
 
 def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, oracle: str,
@@ -64,14 +71,16 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
 
     human_dir = out / "human"
     human_csv = human_dir / "human_scores.csv"
+    source_file = human_dir / SOURCE_FILE
     db = out / "judgments.sqlite"
-    if db.is_file() and _complete_sessions(db):
+    complete, state = _database_state(db) if db.is_file() else (0, "")
+    if complete:
         (human_dir / SIMULATION_FILE).unlink(missing_ok=True)
-        made_from = _json(human_csv.with_suffix(".json")).get("database")
-        if not _fresh([human_csv], [db]) or made_from is None or \
-                Path(made_from).resolve() != db.resolve():
+        source = {"database": str(db.resolve()), "state": state}
+        if not human_csv.is_file() or _json(source_file) != source:
             say(f"scores: from the judgment database {db}")
             scores(db, out=human_dir, dataset=ds_dir)
+            write_json(source_file, source)
         return human_csv
     official = ds_dir / "human" / "human_scores.csv"
     if official.is_file():
@@ -82,13 +91,14 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
     settings = {"oracle": oracle, "noise": noise, "subjects": subjects, "seed": seed}
     sim_db = out / "simulated" / "judgments.sqlite"
     previous = _json(human_dir / SIMULATION_FILE)
-    if previous != settings:
-        for stale in (sim_db, sim_db.with_name(sim_db.name + "-wal"),
-                      sim_db.with_name(sim_db.name + "-shm"), human_csv):
-            stale.unlink(missing_ok=True)  # regenerable: never mix two simulation settings
-    inputs = [sim_db, metrics_csv] if oracle != "levels" else [sim_db]
-    if previous == settings and _fresh([human_csv], inputs):
+    source_file.unlink(missing_ok=True)
+    if previous == settings and human_csv.is_file() and (
+            oracle == "levels" or _fresh([human_csv], [metrics_csv])):
+        say(f"scores: up to date (simulated observers, {human_csv})")
         return human_csv
+    for stale in (sim_db, sim_db.with_name(sim_db.name + "-wal"),
+                  sim_db.with_name(sim_db.name + "-shm"), human_csv):
+        stale.unlink(missing_ok=True)  # regenerable: never mix two simulation settings
     say(f"scores: no human judgments — simulating {subjects} observers (oracle {oracle}, "
         f"noise {noise:g})")
     sim_db.parent.mkdir(parents=True, exist_ok=True)

@@ -79,22 +79,6 @@ def test_leave_one_object_out_never_sees_the_held_out_scores():
     np.testing.assert_allclose(heldout[mine].value, target.masses @ folds[target.name]["weights"])
 
 
-def test_all_ones_weights_reproduce_saucd_on_measured_data(quick_dataset, tmp_path):
-    from shape_grading.measure import measure
-
-    csv = measure(quick_dataset, metrics="saucd", out=tmp_path / "metrics.csv", jobs=1,
-                  progress=False)
-    masses = pd.read_csv(csv.parent / "knot_masses.csv")
-    table = pd.read_csv(csv, keep_default_na=False, na_values=[""])
-    saucd = table[table.metric == "saucd"].set_index(["object", "kind", "level"])["value"]
-    objects = train.objects_from_tables(masses, saucd.rename("miu").reset_index())
-    assert len(objects) == 2
-    for o in objects:
-        index = [(o.name, k, lv) for k, lv in zip(o.kinds, o.levels)]
-        np.testing.assert_allclose(o.masses @ np.ones(20), saucd.loc[index].to_numpy(),
-                                   rtol=1e-9, atol=1e-12)
-
-
 def test_train_weights_command_writes_weights_and_heldout(tmp_path):
     import metrics
 

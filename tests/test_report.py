@@ -1,0 +1,174 @@
+"""Report on a tiny synthetic dataset: tables, provenance, LOOO row, figures, page; and the
+benchmark ranks first the metric that simulated observers followed."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import trimesh
+
+from shape_grading import tables
+from shape_grading.correlation import benchmark
+from shape_grading.fileio import write_json
+from shape_grading.meshio import save_ply
+from shape_grading.report import LOOO_LABEL, report
+
+KINDS = ["impulse", "lowerResolution", "outlyingReconNoise", "poissonReconNoise", "smoothness",
+         "unproportionalScaling", "whiteNoise"]
+OBJECTS = ["ball", "box"]
+LOWER = {"truth": True, "noisy": True, "random": False, "saucd": True, "saucd_weighted": True,
+         "ssfid": True}
+
+
+def _dataset(root):
+    """2 objects × 28 meshes (icosphere / box, jittered by level) in the build layout."""
+    rng = np.random.default_rng(0)
+    info = {"format": "shape-grading-dataset/1", "seed": 0, "objects": {}, "meshes": []}
+    for obj in OBJECTS:
+        ref = trimesh.creation.icosphere(1) if obj == "ball" else \
+            trimesh.creation.box().subdivide()
+        save_ply(ref, root / "reference" / f"{obj}.ply")
+        info["objects"][obj] = {"path": f"reference/{obj}.ply"}
+        for kind in KINDS:
+            for level in range(1, 5):
+                mesh = ref.copy()
+                mesh.vertices = mesh.vertices + 0.01 * level * rng.standard_normal(
+                    mesh.vertices.shape)
+                name = f"{obj}_{kind}_{level}"
+                save_ply(mesh, root / "distorted" / f"{name}.ply")
+                info["meshes"].append({"name": name, "object": obj, "kind": kind,
+                                       "level": level, "path": f"distorted/{name}.ply"})
+    write_json(root / "dataset.json", info)
+    return root
+
+
+def _measure(root, rng):
+    """A measure folder: 'truth' = level + small noise, 'noisy' = more noise, 'random'."""
+    rows = []
+    for obj in OBJECTS:
+        for kind in KINDS:
+            for level in range(1, 5):
+                base = [obj, kind, level]
+                truth = level + 0.2 * rng.standard_normal()
+                rows += [base + ["truth", truth, 0.1, ""],
+                         base + ["noisy", level + 2.0 * rng.standard_normal(), 0.1, ""],
+                         base + ["random", rng.standard_normal(), 0.1, ""],
+                         base + ["saucd", truth + rng.standard_normal(), 0.1, ""],
+                         base + ["saucd_weighted", truth + rng.standard_normal(), 0.1, ""],
+                         base + ["ssfid", np.nan, 0.0, "unavailable: no weights"]]
+    table = pd.DataFrame(rows, columns=["object", "kind", "level", "metric", "value", "seconds",
+                                        "error"])
+    folder = root / "measure"
+    folder.mkdir()
+    table.to_csv(folder / "metrics.csv", index=False)
+    write_json(folder / "measure.json", {"metrics": {m: {"lower_is_better": v}
+                                                     for m, v in LOWER.items()},
+                                         "saucd_weights": "all ones"})
+    return folder / "metrics.csv"
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tiny")
+    dataset = _dataset(root / "dataset")
+    csv = _measure(root, np.random.default_rng(1))
+    return dataset, csv
+
+
+def _simulated_scores(dataset, csv, out, oracle, noise, subjects=6):
+    from shape_grading.scores import scores
+    from shape_grading.simulate import simulate
+
+    simulate(dataset, out / "sim.sqlite", subjects, oracle=oracle, noise=noise, seed=3,
+             measure=csv)
+    scores(out / "sim.sqlite", out=out / "human", dataset=dataset, bootstrap=0)
+    return out / "human" / "human_scores.csv"
+
+
+@pytest.mark.parametrize("oracle", ["noisy", "random"])
+def test_observers_simulated_from_a_metric_rank_it_first(tiny, tmp_path, oracle):
+    dataset, csv = tiny
+    scores_csv = _simulated_scores(dataset, csv, tmp_path, oracle, noise=0.05)
+    table = benchmark(pd.read_csv(csv, keep_default_na=False, na_values=[""]),
+                      pd.read_csv(scores_csv), LOWER, n_boot=0)
+    average = table[(table.object == "average") & (table.criterion == "srocc")]
+    ranked = average.dropna(subset=["value"]).sort_values("value", ascending=False)
+    assert ranked.metric.iloc[0] == oracle
+    assert ranked.value.iloc[0] > 0.8
+    assert ranked.value.iloc[0] > ranked.value.iloc[1] + 0.1
+
+
+def test_report_tables_provenance_and_page(tiny, tmp_path):
+    dataset, csv = tiny
+    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=3)
+    write_json(scores_csv.parent / "simulation.json",
+               {"oracle": "truth", "noise": 0.3, "subjects": 3, "seed": 3})
+    weights_dir = tmp_path / "weights"
+    weights_dir.mkdir()
+    heldout = pd.read_csv(csv, keep_default_na=False, na_values=[""])
+    heldout = heldout[heldout.metric == "truth"][["object", "kind", "level", "value"]]
+    heldout.to_csv(weights_dir / "heldout_scores.csv", index=False)  # stand-in LOOO output
+
+    index = report(dataset, tmp_path / "report", csv, scores_csv, weights_dir, n_boot=50,
+                   progress=False)
+    out = index.parent
+    note = "simulated observers (oracle: truth, noise σ = 0.3, 3 subjects)"
+    for criterion in ("plcc", "srocc", "krocc", "plcc_logistic"):
+        md = (out / "tables" / f"{criterion}.md").read_text().splitlines()
+        assert md[0].endswith(note)
+        tex = (out / "tables" / f"{criterion}.tex").read_text()
+        assert tex.startswith(f"% {note}") and r"\textbf{" in tex
+        grid = pd.read_csv(out / "tables" / f"{criterion}.csv", index_col="metric")
+        assert list(grid.columns) == OBJECTS + ["average", "observers"]
+        assert (grid["observers"] == note).all()
+        assert set(grid.index) == {"truth", "noisy", "random", "saucd", LOOO_LABEL, "ssfid"}
+        assert grid.loc["ssfid", OBJECTS + ["average"]].isna().all()
+        assert "| ssfid | unavailable | unavailable | unavailable |" in md
+    # the saucd_weighted row is the held-out predictions (here: the truth values)
+    srocc = pd.read_csv(out / "tables" / "srocc.csv", index_col="metric")
+    assert srocc.loc[LOOO_LABEL, "ball"] == pytest.approx(srocc.loc["truth", "ball"], abs=1e-6)
+    tidy = pd.read_csv(out / "benchmark.csv")
+    assert (tidy.observers == note).all()
+    page = index.read_text()
+    assert page.index("simulated observers") < page.index("<h1>")
+    for name in ["average_srocc.png", "scatter_ball.png", "spectra_box.png", "contact_ball.png"]:
+        assert (out / "figures" / name).stat().st_size > 1000
+        assert f"figures/{name}" in page
+    paired = pd.read_csv(out / "paired_tests.csv")
+    assert len(paired) == 5 * 4  # every ordered pair of the 5 available metrics
+    assert json.loads((out / "report.json").read_text())["counts"]["unavailable_metrics"] == \
+        ["ssfid"]
+
+
+def test_report_without_learned_weights_marks_saucd_weighted_unavailable(tiny, tmp_path):
+    dataset, csv = tiny
+    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=2)
+    index = report(dataset, tmp_path / "report", csv, scores_csv, None, n_boot=0,
+                   progress=False, draw=False)
+    assert not (index.parent / "figures").exists() and "<img" not in index.read_text()
+    grid = pd.read_csv(index.parent / "tables" / "srocc.csv", index_col="metric")
+    assert "saucd_weighted" in grid.index and grid.loc["saucd_weighted"].iloc[:3].isna().all()
+    tidy = pd.read_csv(index.parent / "benchmark.csv", keep_default_na=False)
+    notes = tidy[tidy.metric == "saucd_weighted"].note
+    assert notes.str.startswith("unavailable: no learned weights").all()
+
+
+def test_tables_bold_the_best_signed_value_and_show_na():
+    tidy = pd.DataFrame(
+        [["a", "o1", "srocc", -0.9, ""], ["b", "o1", "srocc", 0.2, ""],
+         ["a", "o2", "srocc", 0.5, ""], ["b", "o2", "srocc", 0.5, ""],
+         ["a", "average", "srocc", -0.2, ""], ["b", "average", "srocc", 0.1, "1 n/a"],
+         ["c", "o1", "srocc", np.nan, "n/a: constant input"],
+         ["c", "o2", "srocc", 0.1, ""], ["c", "average", "srocc", 0.05, "1 n/a counted as 0"]],
+        columns=["metric", "object", "criterion", "value", "note"])
+    md = tables.markdown(tidy, "srocc").splitlines()
+    assert md[0] == "## SROCC"
+    assert "| a | -0.900 | **0.500** | -0.200 |" in md      # signed: -0.9 is not the best
+    assert "| b | **0.200** | **0.500** | **0.100** |" in md   # ties all bold
+    assert "| c | n/a | 0.100 | 0.050 |" in md
+    assert any("1 undefined correlation(s)" in line for line in md)
+    csv = tables.csv_text(tidy, "srocc")
+    assert csv.splitlines()[0] == "metric,o1,o2,average,observers"
+    assert "c,n/a,0.100000,0.050000,human" in csv
+    tex = tables.latex(tidy, "srocc", labels={"a": "a_b"})
+    assert r"a\_b & -0.900 & \textbf{0.500}" in tex

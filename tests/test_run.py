@@ -1,0 +1,89 @@
+"""End to end: ``shape-grading run --profile quick`` on the quick dataset (slow)."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import metrics
+from shape_grading.cli import main
+from shape_grading.dataset import Dataset
+from shape_grading.run import run
+from shape_grading.train import objects_from_tables
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def quick_run(quick_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick_run")
+    messages = []
+    index = run("quick", dataset=quick_dataset, out=out, jobs=2, progress=False,
+                say=messages.append)
+    return quick_dataset, out, index, messages
+
+
+def test_report_has_every_metric_row_and_every_object_column(quick_run):
+    dataset, out, index, _ = quick_run
+    objects = Dataset(dataset).objects
+    for criterion in ("plcc", "srocc", "krocc", "plcc_logistic"):
+        grid = pd.read_csv(index.parent / "tables" / f"{criterion}.csv", index_col="metric")
+        assert list(grid.columns) == objects + ["average", "observers"]
+        rows = {name.replace(" (LOOO)", "") for name in grid.index}
+        assert rows == set(metrics.METRICS)
+        assert "saucd_weighted (LOOO)" in grid.index
+        md = (index.parent / "tables" / f"{criterion}.md").read_text()
+        assert md.splitlines()[0].endswith(
+            "simulated observers (oracle: distortion level, noise σ = 0.5, 4 subjects)")
+        for metric in metrics.METRICS:
+            assert f"| {metric}" in md
+    # values are real correlations: SAUCD and Chamfer agree positively with the level order
+    srocc = pd.read_csv(index.parent / "tables" / "srocc.csv", index_col="metric")
+    assert srocc.loc["chamfer", "average"] > 0.3
+    page = index.read_text()
+    assert "simulated observers" in page[:page.index("<h1>")]
+    for obj in objects:
+        assert f"figures/contact_{obj}.png" in page
+        assert (index.parent / "figures" / f"contact_{obj}.png").is_file()
+
+
+def test_all_ones_weights_reproduce_measured_saucd(quick_run):
+    _, out, _, _ = quick_run
+    table = pd.read_csv(out / "measure" / "metrics.csv", keep_default_na=False, na_values=[""])
+    saucd = table[table.metric == "saucd"].set_index(["object", "kind", "level"])["value"]
+    masses = pd.read_csv(out / "measure" / "knot_masses.csv")
+    objects = objects_from_tables(masses, saucd.rename("miu").reset_index())
+    assert sum(len(o.kinds) for o in objects) == len(saucd) == 56
+    for o in objects:
+        index = [(o.name, k, lv) for k, lv in zip(o.kinds, o.levels)]
+        np.testing.assert_allclose(o.masses @ np.ones(20), saucd.loc[index].to_numpy(),
+                                   rtol=1e-9, atol=1e-12)
+
+
+def test_weights_and_heldout_predictions_are_written(quick_run):
+    dataset, out, _, _ = quick_run
+    doc = json.loads((out / "weights" / "weights.json").read_text())
+    assert doc["objects"] == Dataset(dataset).objects
+    np.testing.assert_allclose(metrics.load_weights(out / "weights" / "weights.json"),
+                               doc["weights"])
+    heldout = pd.read_csv(out / "weights" / "heldout_scores.csv")
+    assert len(heldout) == 56
+    masses = pd.read_csv(out / "measure" / "knot_masses.csv")
+    one = heldout.iloc[0]
+    b = masses[(masses.object == one.object) & (masses.kind == one.kind)
+               & (masses.level == one.level)].sort_values("k").value.to_numpy()
+    assert one.value == pytest.approx(b @ np.asarray(doc["looo"][one.object]["weights"]))
+
+
+def test_second_run_is_up_to_date_and_prints_the_headline_table(quick_run, capsys):
+    dataset, out, index, messages = quick_run
+    assert any(m.startswith("scores: no human judgments — simulating 4") for m in messages)
+    before = index.stat().st_mtime_ns
+    assert main(["run", "--profile", "quick", "--dataset", str(dataset), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    for step in ("measure", "train-weights", "report"):
+        assert f"{step}: up to date" in captured.err
+    assert index.stat().st_mtime_ns == before
+    assert f"report: {index}" in captured.out
+    assert "## SROCC — simulated observers" in captured.out
+    assert "| saucd_weighted (LOOO) |" in captured.out
