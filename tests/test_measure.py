@@ -167,3 +167,27 @@ def test_reference_spectra_are_computed_once_per_run(quick_dataset, tmp_path, mo
     ref = mesh_digest(ds.reference(ds.objects[0]))
     assert sorted(op for digest, op in calls if digest == ref) == ["cotan", "topology"]
     assert len(calls) == 2 + 3 * 2
+
+
+def test_dask_scheduler_address_joins_a_running_cluster(quick_dataset, tmp_path):
+    """--scheduler tcp://... submits to an existing cluster (here a one-worker LocalCluster)."""
+    from distributed import LocalCluster
+
+    data = small_copy(quick_dataset, tmp_path / "data")
+    local = pd.read_parquet(measure(data, metrics="chamfer,hausdorff", out=tmp_path / "l" / "m.csv",
+                                    jobs=1, samples=2000, progress=False).with_suffix(".parquet"))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        csv = measure(data, metrics="chamfer,hausdorff", out=tmp_path / "d" / "m.csv", executor="dask",
+                      scheduler=cluster.scheduler_address, samples=2000, progress=False)
+    joined = pd.read_parquet(csv.with_suffix(".parquet"))
+    assert np.array_equal(joined["value"], local["value"]) and len(joined) == 6
+    info = json.loads((csv.parent / "measure.json").read_text())
+    assert info["scheduler"] == cluster.scheduler_address and info["jobs"] is None
+
+
+def test_scheduler_without_dask_executor_is_an_error(quick_dataset, tmp_path):
+    out = tmp_path / "m" / "metrics.csv"
+    with pytest.raises(ShapeGradingError, match="--scheduler needs --executor dask"):
+        measure(quick_dataset, metrics="chamfer", executor="local", scheduler="tcp://x:1", out=out)
+    assert not out.parent.exists()  # nothing written
