@@ -1,4 +1,5 @@
 """The metric registry: names, directions, descriptions, options, and a smoke test per metric."""
+import json
 import math
 
 import numpy as np
@@ -60,3 +61,26 @@ def test_every_metric_smoke(name, monkeypatch):
     best = 0.0 if metric.lower_is_better else 1.0
     assert same == pytest.approx(best, abs=1e-9)
     assert value != pytest.approx(best, abs=1e-9)  # a perturbation is seen
+
+
+def test_saucd_entries_call_the_saucd_engine(tmp_path):
+    """Registry saucd / saucd_topo / saucd_weighted = the engine's saucd() (cotan, topology,
+    weights file), with and without precomputed spectra or a disk cache."""
+    reference = trimesh.creation.icosphere(subdivisions=2)
+    rng = np.random.default_rng(1)
+    test = trimesh.Trimesh(reference.vertices + rng.normal(0, 0.03, reference.vertices.shape),
+                           reference.faces, process=False)
+    weights = np.linspace(0.5, 2.0, 20)
+    path = tmp_path / "weights.json"
+    path.write_text(json.dumps(metrics.weights_document(weights)))
+    assert metrics.get("saucd")(test, reference) == metrics.saucd(test, reference)
+    assert metrics.get("saucd_topo")(test, reference) == metrics.saucd(test, reference,
+                                                                       operator="topology")
+    weighted = metrics.get("saucd_weighted")(test, reference, weights=path)
+    assert weighted == pytest.approx(metrics.saucd(test, reference, weights=weights), rel=1e-12)
+    assert weighted != pytest.approx(metrics.get("saucd")(test, reference))
+    given = metrics.get("saucd")(test, reference, test_spectrum=metrics.spectrum(test),
+                                 reference_spectrum=metrics.spectrum(reference))
+    assert given == metrics.get("saucd")(test, reference, cache_dir=tmp_path / "cache")
+    assert given == metrics.saucd(test, reference)
+    assert any((tmp_path / "cache").iterdir())
