@@ -1,6 +1,4 @@
 """``shape-grading measure``: tidy table, knot masses, resume, failures, local vs Dask."""
-import contextlib
-import io
 import json
 import shutil
 
@@ -30,24 +28,17 @@ def small_copy(dataset, dest, meshes=3):
     return dest
 
 
-@pytest.fixture(scope="module")
-def local_run(quick_dataset, tmp_path_factory):
-    """``shape-grading measure`` with every metric on the quick dataset (local pool, 2 workers)."""
-    out = tmp_path_factory.mktemp("measure_local") / "metrics.csv"
-    printed = io.StringIO()
-    with pytest.MonkeyPatch.context() as env, contextlib.redirect_stdout(printed):
-        env.delenv("SHAPE_GRADING_SSFID_WEIGHTS", raising=False)
-        status = cli.main(["measure", "--dataset", str(quick_dataset), "--out", str(out),
-                           "--jobs", "2", "--samples", str(SAMPLES)])
-    return status, out, printed.getvalue()
-
-
 @pytest.mark.slow
-def test_measure_all_metrics_on_quick_dataset(local_run, quick_dataset):
-    """Every metric × every mesh; only ssfid is unavailable (no weights), exit status 0."""
-    status, out, printed = local_run
+def test_measure_all_metrics_on_quick_dataset_local_and_dask(quick_dataset, tmp_path, monkeypatch,
+                                                             capsys):
+    """Every metric × every mesh on the local pool (2 workers); only ssfid is unavailable (no
+    weights), exit status 0; then a two-worker Dask LocalCluster gives the same table."""
+    monkeypatch.delenv("SHAPE_GRADING_SSFID_WEIGHTS", raising=False)
+    out = tmp_path / "local" / "metrics.csv"
+    status = cli.main(["measure", "--dataset", str(quick_dataset), "--out", str(out),
+                       "--jobs", "2", "--samples", str(SAMPLES)])
     assert status == 0
-    assert "0 failed, 56 unavailable" in printed
+    assert "0 failed, 56 unavailable" in capsys.readouterr().out
     table = pd.read_csv(out, keep_default_na=False, na_values={"value": [""]})
     assert list(table.columns) == COLUMNS
     assert len(table) == 2 * 28 * len(metrics.METRICS)
@@ -75,22 +66,19 @@ def test_measure_all_metrics_on_quick_dataset(local_run, quick_dataset):
     assert np.allclose(sums.to_numpy(), pivot["saucd"].to_numpy(), rtol=1e-9)
     assert any((quick_dataset / "cache" / "spectra").iterdir())  # the default spectrum cache
 
-
-@pytest.mark.slow
-def test_local_and_dask_give_the_same_table(local_run, quick_dataset, tmp_path):
-    """The same table (values equal) from the local pool and a two-worker Dask LocalCluster
-    (with its own spectrum cache, so it recomputes every spectrum)."""
-    _, out, _ = local_run
-    csv = measure(quick_dataset, out=tmp_path / "metrics.csv", jobs=2, executor="dask",
-                  samples=SAMPLES, progress=False, cache_dir=tmp_path / "spectra")
-    local, dask = pd.read_parquet(out.with_suffix(".parquet")), pd.read_parquet(csv.with_suffix(".parquet"))
+    # --- the same table (values equal) from a two-worker Dask LocalCluster, with its own
+    # spectrum cache so that it recomputes every spectrum (one test: the local run is shared)
+    csv = measure(quick_dataset, out=tmp_path / "dask" / "metrics.csv", jobs=2, executor="dask",
+                  samples=SAMPLES, progress=False, cache_dir=tmp_path / "dask" / "spectra")
+    local = pd.read_parquet(out.with_suffix(".parquet"))
+    dask = pd.read_parquet(csv.with_suffix(".parquet"))
     columns = ["object", "kind", "level", "metric", "error"]
     assert len(dask) == 2 * 28 * len(metrics.METRICS)
     assert local[columns].equals(dask[columns])
     assert np.array_equal(local["value"].to_numpy(), dask["value"].to_numpy(), equal_nan=True)
     knots = [pd.read_parquet(p.parent / "knot_masses.parquet") for p in (out, csv)]
     assert knots[0].equals(knots[1])
-    assert json.loads((tmp_path / "measure.json").read_text())["executor"] == "dask"
+    assert json.loads((csv.parent / "measure.json").read_text())["executor"] == "dask"
 
 
 def test_resume_keeps_finished_cells_and_recomputes_the_rest(quick_dataset, tmp_path):
