@@ -24,13 +24,17 @@ Conventions
 """
 from __future__ import annotations
 
+import json
 import zlib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.optimize import curve_fit
 from scipy.stats import rankdata
+
+from .errors import ShapeGradingError
 
 CRITERIA = ("plcc", "srocc", "krocc", "plcc_logistic")
 BOOTSTRAP_CRITERIA = ("plcc", "srocc", "krocc")
@@ -230,7 +234,7 @@ class Benchmark:
             import metrics  # the registry, only when the caller did not say
             try:
                 out[m] = bool(metrics.get(m).lower_is_better)
-            except Exception:
+            except (KeyError, ValueError):
                 raise ValueError(f"metric {m!r}: direction unknown (pass lower_is_better)") from None
         return out
 
@@ -392,9 +396,6 @@ HUMAN_COLUMNS = ["object", "kind", "level", "miu"]
 
 def read_measure_table(path) -> pd.DataFrame:
     """``metrics.csv`` (or ``.parquet``) written by ``measure``; ``error`` "" when fine."""
-    from pathlib import Path
-
-    from .errors import ShapeGradingError
     path = Path(path)
     if not path.is_file():
         raise ShapeGradingError(f"{path}: no measure table here (run 'shape-grading measure')")
@@ -414,10 +415,6 @@ def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
     The provenance dict always has ``observers``: "simulated observers" when any row (or the
     sidecar) says so, else "human".
     """
-    import json
-    from pathlib import Path
-
-    from .errors import ShapeGradingError
     path = Path(path)
     if not path.is_file():
         raise ShapeGradingError(f"{path}: no human scores here (run 'shape-grading scores')")

@@ -71,7 +71,8 @@ def scatter_object(bench, obj: str, path, labels: dict | None = None, note: str 
     if handles:
         fig.legend(handles, names, loc="lower center", ncol=min(7, len(names)), fontsize=7)
     fig.suptitle(f"{obj}: metric vs human score" + (f" — {note}" if note else ""), fontsize=10)
-    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.16 / rows + 0.04, top=1 - 0.3 / rows,
+                        wspace=0.3, hspace=0.55)
     _save(fig, path)
 
 
@@ -106,7 +107,7 @@ def spectra_object(dataset, obj: str, path, level: int = 2, cache_dir=None) -> N
     for ax in list(axes.flat)[len(chosen):]:
         ax.axis("off")
     fig.suptitle(f"{obj}: spectra (dotted: last weight knot λ' = 0.05)", fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.88, wspace=0.3, hspace=0.55)
     _save(fig, path)
 
 
@@ -125,7 +126,8 @@ def average_srocc(tidy: pd.DataFrame, path, labels: dict | None = None, note: st
     ax.set_xlim(-1.05, 1.05)
     ax.set_xlabel("average SROCC over objects (95 % bootstrap interval)", fontsize=8)
     ax.set_title("Agreement with the human scores" + (f"\n{note}" if note else ""), fontsize=9)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.3, right=0.97, bottom=0.9 / fig.get_figheight(),
+                        top=1 - 0.6 / fig.get_figheight())
     _save(fig, path)
 
 
@@ -142,5 +144,5 @@ def weights_figure(document: dict, path) -> None:
     ax.set_title("Human-adjusted SAUCD weights (grey: leave-one-object-out folds; "
                  "dotted: plain SAUCD)", fontsize=8)
     ax.legend(fontsize=7)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.16, top=0.9)
     _save(fig, path)

@@ -103,7 +103,10 @@ def render(vertices, faces, size: int = 160, camera=None) -> np.ndarray:
 
 
 def contact_sheet(dataset, obj: str, path, size: int = 160) -> None:
-    """PNG of the object's meshes: one row per kind (levels 1..4), the reference first."""
+    """PNG of the object's meshes: one row per kind (levels 1..4), the reference first.
+
+    The tiles are composed into one image in numpy; matplotlib only adds the labels.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -113,30 +116,36 @@ def contact_sheet(dataset, obj: str, path, size: int = 160) -> None:
 
     reference = dataset.reference(obj)
     camera = camera_for(reference.vertices)
-    ref_image = render(reference.vertices, reference.faces, size, camera)
     meshes = dataset.meshes_of(obj)
     kinds = list(dict.fromkeys(m.kind for m in meshes))
     levels = sorted({m.level for m in meshes})
-    fig, axes = plt.subplots(len(kinds), len(levels) + 1, squeeze=False,
-                             figsize=(1.6 * (len(levels) + 1), 1.6 * len(kinds)))
-    for ax in axes.flat:
-        ax.set_xticks([])
-        ax.set_yticks([])
+    gap = 6
+    step = size + gap
+    sheet = np.full((len(kinds) * step + gap, (len(levels) + 1) * step + gap), 0.85)
+
+    def place(image, row, col):
+        sheet[gap + row * step:gap + row * step + size, gap + col * step:gap + col * step + size] = image
+
+    ref_image = render(reference.vertices, reference.faces, size, camera)
+    for row in range(len(kinds)):
+        place(ref_image, row, 0)
+    for m in meshes:
+        mesh = load_mesh(m.path)
+        place(render(mesh.vertices, mesh.faces, size, camera), kinds.index(m.kind),
+              levels.index(m.level) + 1)
+    left, top, dpi = 1.6, 0.5, 100
+    height, width = sheet.shape
+    fig = plt.figure(figsize=(width / dpi + left, height / dpi + top), dpi=dpi)
+    ax = fig.add_axes((left / (width / dpi + left), 0, (width / dpi) / (width / dpi + left),
+                       (height / dpi) / (height / dpi + top)))
+    ax.imshow(sheet, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    ax.axis("off")
     for row, kind in enumerate(kinds):
-        axes[row, 0].imshow(ref_image, cmap="gray", vmin=0, vmax=1)
-        axes[row, 0].set_ylabel(kind, fontsize=6)
-        if row == 0:
-            axes[row, 0].set_title("reference", fontsize=7)
-        for m in meshes:
-            if m.kind != kind:
-                continue
-            mesh = load_mesh(m.path)
-            ax = axes[row, levels.index(m.level) + 1]
-            ax.imshow(render(mesh.vertices, mesh.faces, size, camera), cmap="gray", vmin=0, vmax=1)
-            if row == 0:
-                ax.set_title(f"level {m.level}", fontsize=7)
-    fig.suptitle(f"{obj}: {len(meshes)} distorted meshes", fontsize=9)
-    fig.tight_layout()
+        ax.text(-8, gap + row * step + size / 2, kind, ha="right", va="center", fontsize=8)
+    for col, label in enumerate(["reference"] + [f"level {lv}" for lv in levels]):
+        ax.text(gap + col * step + size / 2, -4, label, ha="center", va="bottom", fontsize=8)
+    fig.suptitle(f"{obj}: reference and its {len(meshes)} distorted meshes", fontsize=9,
+                 y=1 - 0.1 / (height / dpi + top))
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+        fig.savefig(tmp, format="png", dpi=dpi)
     plt.close(fig)

@@ -157,7 +157,12 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
         say(f"train-weights: up to date ({weights})")
     else:
         say(f"train-weights: -> {weights}")
-        train_weights(metrics_csv.parent, scores_csv, weights, epsilon)
+        try:
+            train_weights(metrics_csv.parent, scores_csv, weights, epsilon)
+        except ShapeGradingError as exc:  # e.g. no knot masses: report without learned weights
+            say(f"train-weights: skipped ({exc}); saucd_weighted will be reported unavailable")
+            weights.unlink(missing_ok=True)
+            heldout.unlink(missing_ok=True)
 
     report_dir = out / "report"
     index = report_dir / "index.html"

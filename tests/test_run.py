@@ -87,3 +87,69 @@ def test_second_run_is_up_to_date_and_prints_the_headline_table(quick_run, capsy
     assert f"report: {index}" in captured.out
     assert "## SROCC — simulated observers" in captured.out
     assert "| saucd_weighted (LOOO) |" in captured.out
+
+
+def _measured_tiny(root):
+    """The tiny report dataset plus an up-to-date measure folder with knot masses."""
+    from test_report import KINDS, OBJECTS, _dataset
+
+    from shape_grading.fileio import write_json
+
+    dataset = _dataset(root / "dataset")
+    rng = np.random.default_rng(5)
+    rows, masses = [], []
+    for obj in OBJECTS:
+        for kind in KINDS:
+            for level in range(1, 5):
+                b = rng.gamma(1.0, 0.01 * level, size=20)
+                masses += [[obj, kind, level, k, v] for k, v in enumerate(b)]
+                rows += [[obj, kind, level, "saucd", b.sum(), 0.0, ""],
+                         [obj, kind, level, "chamfer", level + rng.normal(), 0.0, ""]]
+    folder = root / "out" / "measure"
+    folder.mkdir(parents=True)
+    pd.DataFrame(masses, columns=["object", "kind", "level", "k", "value"]).to_csv(
+        folder / "knot_masses.csv", index=False)
+    pd.DataFrame(rows, columns=["object", "kind", "level", "metric", "value", "seconds",
+                                "error"]).to_csv(folder / "metrics.csv", index=False)
+    write_json(folder / "measure.json", {
+        "complete": True, "failed_cells": 0, "saucd_weights": "all ones",
+        "metrics": {"saucd": {"lower_is_better": True}, "chamfer": {"lower_is_better": True}}})
+    return dataset, root / "out"
+
+
+def test_run_prefers_a_judgment_database_then_the_datasets_human_scores(tmp_path):
+    from shape_grading.scores import scores
+    from shape_grading.simulate import simulate
+
+    dataset, out = _measured_tiny(tmp_path)
+    # 1. the dataset's own human scores (as import-official writes them)
+    scores(_simulated_db(dataset, tmp_path / "elsewhere.sqlite"), out=dataset / "human",
+           dataset=dataset, bootstrap=0)
+    table = pd.read_csv(dataset / "human" / "human_scores.csv").assign(observers="human")
+    table.to_csv(dataset / "human" / "human_scores.csv", index=False)
+    (dataset / "human" / "human_scores.json").write_text('{"observers": "human"}')
+    messages = []
+    index = run("quick", dataset=dataset, out=out, progress=False, say=messages.append,
+                bootstrap=20)
+    assert any(m.startswith("measure: up to date") for m in messages)
+    assert any(m.startswith("scores: the dataset's own") for m in messages)
+    md = (index.parent / "tables" / "srocc.md").read_text()
+    assert md.splitlines()[0] == "## SROCC" and "simulated" not in index.read_text()
+    # 2. a judgment database with complete sessions wins (here from simulated subjects)
+    simulate(dataset, out / "judgments.sqlite", 2, noise=0.2, seed=9)
+    messages.clear()
+    index = run("quick", dataset=dataset, out=out, progress=False, say=messages.append,
+                bootstrap=20)
+    assert any(m.startswith("scores: from the judgment database") for m in messages)
+    md = (index.parent / "tables" / "srocc.md").read_text()
+    assert md.splitlines()[0] == "## SROCC — simulated observers (2 subjects)"
+    messages.clear()
+    run("quick", dataset=dataset, out=out, progress=False, say=messages.append, bootstrap=20)
+    assert not any("from the judgment database" in m for m in messages)  # unchanged: reused
+
+
+def _simulated_db(dataset, db):
+    from shape_grading.simulate import simulate
+
+    simulate(dataset, db, 2, noise=0.2, seed=1)
+    return db
