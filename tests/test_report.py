@@ -172,3 +172,25 @@ def test_tables_bold_the_best_signed_value_and_show_na():
     assert "c,n/a,0.100000,0.050000,human" in csv
     tex = tables.latex(tidy, "srocc", labels={"a": "a_b"})
     assert r"a\_b & -0.900 & \textbf{0.500}" in tex
+
+
+def test_software_renderer_silhouette_and_occlusion():
+    from shape_grading.render import render
+
+    sphere = trimesh.creation.icosphere(4)
+    camera = (np.eye(3), np.zeros(3), 2.0)   # look down -z, half-width 2 around the origin
+    image = render(sphere.vertices, sphere.faces, 200, camera)
+    radius_px = 200 / 4                        # radius 1 of a 4-unit-wide view
+    assert (image < 1).sum() == pytest.approx(np.pi * radius_px**2, rel=0.01)
+    # a square in front (z = +1) hides one behind (z = -1); draw order must not matter
+    square = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    tilted = np.c_[square, np.full(4, 1.0)] @ trimesh.transformations.rotation_matrix(
+        0.6, [1, 0, 0])[:3, :3].T + [0, 0, 1.0]
+    far = np.c_[square * 1.5, np.full(4, -1.0)]
+    for vertices, f in ((np.r_[tilted, far], np.r_[faces, faces + 4]),
+                        (np.r_[far, tilted], np.r_[faces, faces + 4])):
+        both = render(vertices, f, 100, camera)
+        front = render(tilted, faces, 100, camera)
+        covered = front < 1
+        np.testing.assert_array_equal(both[covered], front[covered])
