@@ -224,6 +224,9 @@ def _options(names, samples, seed, saucd_weights, ssfid_weights) -> tuple[dict, 
     for name in set(names) & {"chamfer", "fscore", "uhd", "hausdorff"}:
         options[name], settings[name] = sampling, sampling
     if "ssfid" in names:
+        if ssfid_weights is not None and not Path(ssfid_weights).is_file():
+            raise ShapeGradingError(f"{ssfid_weights}: SSFID weights file not found "
+                                    "(--ssfid-weights or SHAPE_GRADING_SSFID_WEIGHTS)")
         options["ssfid"] = {} if ssfid_weights is None else {"weights": str(ssfid_weights)}
         settings["ssfid"] = {"weights": _fingerprint(ssfid_weights)}
     if "saucd_weighted" in names:

@@ -179,3 +179,23 @@ def test_scheduler_without_dask_executor_is_an_error(quick_dataset, tmp_path):
     with pytest.raises(ShapeGradingError, match="--scheduler needs --executor dask"):
         measure(quick_dataset, metrics="chamfer", executor="local", scheduler="tcp://x:1", out=out)
     assert not out.parent.exists()  # nothing written
+
+
+def test_ssfid_plumbing_random_weights_through_measure(quick_dataset, tmp_path):
+    """RANDOM classifier weights (not the published ones): --ssfid-weights reaches the worker
+    and gives a finite number at 128³; a missing file is a clear error before any work."""
+    import torch
+
+    from metrics.ssfid import build_classifier
+
+    data = small_copy(quick_dataset, tmp_path / "data", meshes=1)
+    torch.manual_seed(0)
+    weights = tmp_path / "random.pth"
+    torch.save(build_classifier().state_dict(), weights)
+    csv = measure(data, metrics="ssfid", jobs=1, ssfid_weights=weights, progress=False)
+    table = pd.read_parquet(csv.with_suffix(".parquet"))
+    assert (table["error"] == "").all() and np.isfinite(table["value"]).all() and len(table) == 1
+    info = json.loads((csv.parent / "measure.json").read_text())
+    assert info["settings"]["ssfid"]["weights"].startswith("sha256:")
+    with pytest.raises(ShapeGradingError, match="SSFID weights file not found"):
+        measure(data, metrics="ssfid", ssfid_weights=tmp_path / "missing.pth")
