@@ -218,7 +218,7 @@ class Benchmark:
         _check_columns(human_scores, ["object", "kind", "level", "miu"], "human scores")
         self.n_boot, self.seed = int(n_boot), int(seed)
         table = measure_table.copy()
-        table["error"] = table["error"].fillna("").astype(str) if "error" in table else ""
+        table["error"] = _error_text(table["error"]) if "error" in table else ""
         self.metrics = list(dict.fromkeys(table["metric"]))
         self.lower_is_better = self._directions(lower_is_better)
         self.objects = list(dict.fromkeys(list(table["object"]) + list(human_scores["object"])))
@@ -404,9 +404,27 @@ def read_measure_table(path) -> pd.DataFrame:
     missing = [c for c in MEASURE_COLUMNS if c not in table.columns]
     if missing:
         raise ShapeGradingError(f"{path}: missing columns {missing}")
-    table["error"] = table["error"].fillna("").astype(str)
+    table["error"] = _error_text(table["error"])
+    _numeric(table, ["level", "value"], path)
     table["level"] = table["level"].astype(int)
     return table
+
+
+def _error_text(errors: pd.Series) -> pd.Series:
+    """The ``error`` column as strings, "" where empty (CSV readers give NaN there)."""
+    return errors.astype(object).where(errors.notna(), "").astype(str)
+
+
+def _numeric(table: pd.DataFrame, columns, path) -> None:
+    """Convert columns to numbers in place, or a ShapeGradingError naming file, column, row."""
+    for col in columns:
+        converted = pd.to_numeric(table[col], errors="coerce")
+        bad = converted.isna() & table[col].notna()
+        if bad.any():
+            row = int(bad.to_numpy().argmax())
+            raise ShapeGradingError(f"{path}: column {col!r}, row {row + 2}: not a number "
+                                    f"({table[col].iloc[row]!r})")
+        table[col] = converted
 
 
 def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
@@ -422,6 +440,9 @@ def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
     missing = [c for c in HUMAN_COLUMNS if c not in scores.columns]
     if missing:
         raise ShapeGradingError(f"{path}: missing columns {missing}")
+    _numeric(scores, ["level", "miu"], path)
+    if scores["level"].isna().any():
+        raise ShapeGradingError(f"{path}: a row has no level")
     scores["level"] = scores["level"].astype(int)
     sidecar = path.with_suffix(".json")
     info = {}

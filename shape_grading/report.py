@@ -113,6 +113,8 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     ``draw=False`` skips every figure (tables and page only); ``contact_sheets=False`` only the
     rendered contact sheets.
     """
+    if n_boot < 0:
+        raise ShapeGradingError(f"--bootstrap must be >= 0, got {n_boot}")
     started = time.perf_counter()
     ds = Dataset(dataset)
     out = Path(out)
