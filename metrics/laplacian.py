@@ -30,6 +30,8 @@ def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"vertices must have shape (N, 3), got {vertices.shape}")
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces must have shape (M, 3), got {faces.shape}")
+    if not np.isfinite(vertices).all():
+        raise ValueError("vertices contain non-finite coordinates")
     if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
         raise ValueError(f"face index out of range for {len(vertices)} vertices")
     return vertices, faces

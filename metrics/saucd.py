@@ -1,7 +1,9 @@
 """Spectrum AUC Difference (SPEC §4.5–4.8): pruning, normalization, area difference, weights.
 
 All steps act on ``Spectrum`` objects (metrics.spectrum) and are vectorized over eigenvalues and
-grid segments. Frequencies after normalization (λ') are dimensionless; SAUCD ∈ [0, 2].
+grid segments. Frequencies after normalization (λ') are dimensionless. SAUCD ∈ [0, 2] (both
+curves have unit area), except for the sliver the discretization adds where a curve drops
+linearly from its last amplitude to 0 at the next grid point beyond its range.
 """
 
 from __future__ import annotations

@@ -14,7 +14,8 @@ engine avoids forming them (all steps are LAPACK, every eigenpair is exact to ro
 
 ``dormtr`` and ``dbdsqr`` are not wrapped by ``scipy.linalg.lapack``; they are called through
 the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
-Peak memory: one dense N×N float64 array plus O(N) (the dstemr fallback adds a second one).
+Peak memory: one dense N×N float64 array plus O(N) (the dstemr fallback forms an N×N matrix of
+tridiagonal eigenvectors, but only after the dense array is released).
 """
 
 from __future__ import annotations
@@ -32,9 +33,9 @@ from .laplacian import laplacian, mesh_arrays
 
 DEFAULT_MAX_VERTICES = 20_000
 MAX_VERTICES_ENV = "SHAPE_GRADING_MAX_VERTICES"
-# Measured wall time of spectrum() divided by N³ (N = 4000 bunny, 2 shared cores): see
+# Measured wall time of spectrum() divided by N³ (N = 4000 bunny, one busy core): see
 # benchmarks/bench_spectrum.py. Used only for the estimate in the MeshTooLarge message.
-SECONDS_PER_CUBED_VERTEX = 6e-11
+SECONDS_PER_CUBED_VERTEX = 1.3e-10
 # Relative shift making T + sI numerically definite for the Cholesky factorization; eigenvalue
 # errors stay O(eps·‖T‖) and a smaller shift keeps the small eigenvectors sharper.
 _CHOLESKY_SHIFT = 1e-9

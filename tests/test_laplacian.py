@@ -218,3 +218,5 @@ def test_bad_input_is_rejected():
         laplacian((v, f + 1))
     with pytest.raises(ValueError, match="shape"):
         laplacian((v[:, :2], f))
+    with pytest.raises(ValueError, match="non-finite"):
+        laplacian((np.where(v == v.max(), np.inf, v), f))

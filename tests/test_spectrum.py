@@ -105,6 +105,7 @@ def test_spectrum_properties():
     assert np.isclose((spec.amplitudes**2).sum(), (centred**2).sum(), rtol=1e-12)
     assert spec.amplitudes[0] <= 1e-12 * np.linalg.norm(centred)
     assert not spec.eigenvalues.flags.writeable
+    assert spec.eigenvalues.max() <= 2 * laplacian(mesh).diagonal().max()    # seed §2, Eq. 21
 
 
 def test_spectrum_is_invariant_to_rigid_motion():
