@@ -6,6 +6,8 @@ of ρ = (n, n−1, …, 1): r_ε(θ) = P(θ/ε, ρ) = argmin_{μ ∈ conv(perm(�
 Convention here: **ascending** ranks, as :func:`scipy.stats.rankdata` — the smallest entry gets
 rank ≈ 1, the largest ≈ n. As ε → 0 the soft ranks become the hard ranks (tied entries get their
 average rank, exactly like ``rankdata(method="average")``); as ε → ∞ every rank tends to (n+1)/2.
+Once ε exceeds the spread of θ the whole vector is one PAV block and r = θ/ε − mean(θ/ε) + (n+1)/2
+is affine in θ, so a Pearson correlation of soft ranks no longer depends on ε.
 
 The projection reduces to one isotonic regression (pool-adjacent-violators, scipy's
 :func:`scipy.optimize.isotonic_regression`): with σ sorting z = θ/ε in decreasing order,

@@ -9,7 +9,9 @@ Loss (seed §1.4): mean over training objects of −λ_p·PLCC(g, miu) − λ_sr
 on the object). SROCC_soft is the Pearson correlation between the soft ranks (Blondel et al. 2020,
 :mod:`shape_grading.softrank`) of g/c and the average ranks of miu; c is the object's standard
 deviation of plain SAUCD, so ε is measured in units of that spread and does not depend on the
-mesh units. Minimised by L-BFGS-B from all ones with w ≥ 0 and the analytic gradient.
+mesh units. Small ε: SROCC_soft ≈ SROCC but its gradient is sparse (only near-ties contribute);
+ε beyond the spread: SROCC_soft is the Pearson correlation of g with the human ranks. Objects with
+fewer than 3 scored meshes or constant scores are left out of the loss. Minimised by L-BFGS-B from all ones with w ≥ 0 and the analytic gradient.
 
 Protocol: leave-one-object-out — for each object, fit on the others and predict its meshes
 (``heldout_scores.csv``: object, kind, level, value); then one fit on all objects gives
@@ -198,20 +200,18 @@ def train_weights(measure: str | Path, scores: str | Path, out: str | Path,
     out = Path(out)
     with atomic_path(out.parent / HELDOUT_FILE) as tmp:
         heldout.to_csv(tmp, index=False, float_format="%.17g")
-    document = {
-        "knots": [float(k) for k in metrics.KNOTS],
-        "weights": weights.tolist(),
-        "objects": [o.name for o in objects],
-        "loss": dict(LAMBDAS, epsilon=epsilon, soft_rank="Blondel et al. 2020, l2 (ascending)",
-                     soft_rank_scale="per-object std of plain SAUCD",
-                     regulariser="added once to the mean over objects",
-                     optimizer="L-BFGS-B, w >= 0, start all ones"),
-        "fit": info,
-        "looo": folds,
-        "observers": provenance["observers"],
-        "inputs": {"measure": str(measure), "scores": str(scores)},
-        "seconds": round(time.perf_counter() - started, 3),
-    }
+    document = metrics.weights_document(
+        weights,
+        objects=[o.name for o in objects],
+        loss=dict(LAMBDAS, epsilon=epsilon, soft_rank="Blondel et al. 2020, l2 (ascending)",
+                  soft_rank_scale="per-object std of plain SAUCD",
+                  regulariser="added once to the mean over objects",
+                  optimizer="L-BFGS-B, w >= 0, start all ones"),
+        fit=info,
+        looo=folds,
+        observers=provenance["observers"],
+        inputs={"measure": str(measure), "scores": str(scores)},
+        seconds=round(time.perf_counter() - started, 3))
     write_json(out, document)
     return document
 
