@@ -133,6 +133,9 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     table, labels, weighted_text = _with_heldout(read_measure_table(measure), weights_dir, info)
 
     bench = Benchmark(table, human, lower, n_boot=n_boot, seed=seed)
+    if not any(cell.x.size for cell in bench.cells.values()):
+        raise ShapeGradingError(f"{scores}: no mesh of {measure} has both a value and a human "
+                                f"score (score objects: {sorted(set(human['object']))})")
     tidy = bench.table()
     tidy_out = tidy.assign(observers=note or "human")
     write_text(out / "benchmark.csv", tidy_out.to_csv(index=False, float_format="%.6f"))
