@@ -26,8 +26,9 @@ browser:
 demo: $(STAMP)
 	$(BIN)/shape-grading build --profile default --out $(OUT)/default
 
+# Two pytest workers on two cores: one BLAS thread each, or they oversubscribe the machine.
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -n 2 -q
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 -q
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_spectrum.py
