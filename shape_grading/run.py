@@ -15,11 +15,13 @@ dataset's ``human/human_scores.csv`` (written by ``import-official``); else simu
 (``--subjects`` subjects, ``--oracle levels`` by default, ``--noise``). Simulated scores are
 labelled as such in every table and on the page.
 
-Every step is skipped when its outputs are newer than its inputs and were made with the same
-settings; build and measure also resume their own partial work.
+Every step is skipped when its outputs exist and its inputs' contents and settings are those of
+the run that made them (``OUT/run-state.json``); build and measure also resume their own
+partial work.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import time
@@ -27,22 +29,47 @@ from pathlib import Path
 
 from .dataset import Dataset
 from .errors import ShapeGradingError
-from .fileio import write_json
+from .fileio import sha256_file, write_json
 from .report import SIMULATION_FILE
 from .train import DEFAULT_EPSILON, HELDOUT_FILE
 
+STATE_FILE = "run-state.json"
 SOURCE_FILE = "source.json"  # which judgment database state the scores were computed from
 PROFILES = {"quick": {"subjects": 4, "bootstrap": 200},
             "default": {"subjects": 12, "bootstrap": 1000}}
 
 
-def _fresh(outputs, inputs) -> bool:
-    """True when every output exists and none is older than any existing input."""
-    outputs, inputs = [Path(p) for p in outputs], [Path(p) for p in inputs if Path(p).exists()]
-    if not all(p.is_file() for p in outputs):
-        return False
-    newest = max((p.stat().st_mtime for p in inputs), default=0.0)
-    return min(p.stat().st_mtime for p in outputs) >= newest
+def _fingerprint(inputs, settings) -> str:
+    """Hash of the input files' contents (absent ones count as absent) and the settings."""
+    h = hashlib.sha256(json.dumps(settings, sort_keys=True).encode())
+    for path in map(Path, inputs):
+        h.update(f"{path.name}:{sha256_file(path) if path.is_file() else 'absent'};".encode())
+    return h.hexdigest()
+
+
+class _Steps:
+    """Which steps ran on which inputs (``OUT/run-state.json``): a step is skipped when its
+    outputs exist and its inputs' contents and settings are unchanged (file times are no
+    guide: build rewrites dataset.json, SQLite touches its file on open)."""
+
+    def __init__(self, out: Path, say):
+        self.path, self.say = out / STATE_FILE, say
+        self.state = _json(self.path)
+
+    def run(self, name: str, outputs, inputs, settings: dict, action) -> None:
+        key = _fingerprint(inputs, settings)
+        if self.state.get(name) == key and all(Path(p).is_file() for p in outputs):
+            self.say(f"{name}: up to date ({Path(outputs[0])})")
+            return
+        self.state.pop(name, None)
+        write_json(self.path, self.state)
+        action()
+        self.state[name] = key
+        write_json(self.path, self.state)
+
+
+class _Incomplete(Exception):
+    """A step finished with failures: its outputs are used but it is not marked done."""
 
 
 def _json(path: Path) -> dict:
@@ -92,8 +119,9 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
     sim_db = out / "simulated" / "judgments.sqlite"
     previous = _json(human_dir / SIMULATION_FILE)
     source_file.unlink(missing_ok=True)
-    if previous == settings and human_csv.is_file() and (
-            oracle == "levels" or _fresh([human_csv], [metrics_csv])):
+    if oracle != "levels":
+        settings["measure"] = _fingerprint([metrics_csv], {})
+    if previous == settings and human_csv.is_file():
         say(f"scores: up to date (simulated observers, {human_csv})")
         return human_csv
     for stale in (sim_db, sim_db.with_name(sim_db.name + "-wal"),
@@ -135,46 +163,55 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
         ds_dir = Path(dataset)
     Dataset(ds_dir)  # clear error when the folder is not a dataset
 
+    steps = _Steps(out, say)
     metrics_csv = out / "measure" / "metrics.csv"
     knots_csv = metrics_csv.parent / "knot_masses.csv"
     measure_json = metrics_csv.parent / "measure.json"
-    if _fresh([metrics_csv, knots_csv, measure_json], [ds_dir / "dataset.json"]) and \
-            _json(measure_json).get("complete") and _json(measure_json).get("failed_cells") == 0:
-        say(f"measure: up to date ({metrics_csv})")
-    else:
+
+    def do_measure():
         say(f"measure: {ds_dir} -> {metrics_csv}")
         measure(ds_dir, out=metrics_csv, jobs=jobs, progress=progress)
         failed = _json(measure_json).get("failed_cells", 0)
-        if failed:
+        if failed:  # not recorded as done: the next run retries the failed cells
             say(f"measure: warning: {failed} cells failed; the report counts them as missing")
+            raise _Incomplete
+
+    try:
+        steps.run("measure", [metrics_csv, knots_csv, measure_json], [ds_dir / "dataset.json"],
+                  {}, do_measure)
+    except _Incomplete:
+        pass
 
     scores_csv = _human_scores(ds_dir, out, metrics_csv, subjects, oracle, noise, seed, say)
 
     weights = out / "weights" / "weights.json"
     heldout = weights.parent / HELDOUT_FILE
-    if _fresh([weights, heldout], [knots_csv, scores_csv]) and \
-            _json(weights).get("loss", {}).get("epsilon") == epsilon:
-        say(f"train-weights: up to date ({weights})")
-    else:
+
+    def do_train():
         say(f"train-weights: -> {weights}")
-        try:
-            train_weights(metrics_csv.parent, scores_csv, weights, epsilon)
-        except ShapeGradingError as exc:  # e.g. no knot masses: report without learned weights
-            say(f"train-weights: skipped ({exc}); saucd_weighted will be reported unavailable")
-            weights.unlink(missing_ok=True)
-            heldout.unlink(missing_ok=True)
+        train_weights(metrics_csv.parent, scores_csv, weights, epsilon)
+
+    try:
+        steps.run("train-weights", [weights, heldout], [knots_csv, scores_csv],
+                  {"epsilon": epsilon}, do_train)
+    except ShapeGradingError as exc:  # e.g. no knot masses: report without learned weights
+        say(f"train-weights: skipped ({exc}); saucd_weighted will be reported unavailable")
+        weights.unlink(missing_ok=True)
+        heldout.unlink(missing_ok=True)
 
     report_dir = out / "report"
     index = report_dir / "index.html"
-    settings = {"replicates": bootstrap, "seed": seed,
-                "unit": "meshes resampled within each object"}
-    if _fresh([index], [metrics_csv, scores_csv, weights, heldout, ds_dir / "dataset.json"]) \
-            and _json(report_dir / "report.json").get("bootstrap") == settings:
-        say(f"report: up to date ({index})")
-    else:
+    inputs = [ds_dir / "dataset.json", metrics_csv, measure_json, scores_csv,
+              scores_csv.with_suffix(".json"), scores_csv.parent / SIMULATION_FILE, weights,
+              heldout]
+
+    def do_report():
         say(f"report: -> {report_dir}")
-        report(ds_dir, report_dir, metrics_csv, scores_csv, weights.parent, n_boot=bootstrap,
-               seed=seed, progress=progress)
+        report(ds_dir, report_dir, metrics_csv, scores_csv,
+               weights.parent if weights.is_file() else None, n_boot=bootstrap, seed=seed,
+               progress=progress)
+
+    steps.run("report", [index], inputs, {"bootstrap": bootstrap, "seed": seed}, do_report)
     say(f"run: done in {time.perf_counter() - started:.1f} s")
     return index
 

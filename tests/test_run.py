@@ -114,6 +114,10 @@ def _measured_tiny(root):
     write_json(folder / "measure.json", {
         "complete": True, "failed_cells": 0, "saucd_weights": "all ones",
         "metrics": {"saucd": {"lower_is_better": True}, "chamfer": {"lower_is_better": True}}})
+    # mark the measure step done for this dataset, as a run that measured it would have
+    from shape_grading.run import STATE_FILE, _fingerprint
+    write_json(root / "out" / STATE_FILE, {"measure": _fingerprint([dataset / "dataset.json"],
+                                                                   {})})
     return dataset, root / "out"
 
 
@@ -146,6 +150,8 @@ def test_run_prefers_a_judgment_database_then_the_datasets_human_scores(tmp_path
     messages.clear()
     run("quick", dataset=dataset, out=out, progress=False, say=messages.append, bootstrap=20)
     assert not any("from the judgment database" in m for m in messages)  # unchanged: reused
+    assert {m.split(":")[0] for m in messages if "up to date" in m} == {
+        "measure", "train-weights", "report"}
 
 
 def _simulated_db(dataset, db):
