@@ -96,7 +96,9 @@ def spectra_object(dataset, obj: str, path, level: int = 2, cache_dir=None) -> N
         lam, amp = spectrum_of(load_mesh(m.path))
         for x, y, color, label in ((ref_l, ref_f, "0.4", "reference"),
                                    (lam, amp, colors[m.kind], m.kind)):
-            positive = x > 0  # log axis: λ' = 0 (the constant mode, F' = 0) is left out
+            # log axis: the zero eigenvalues (one per connected component, up to round-off)
+            # are left out
+            positive = x > 1e-9 * x.max()
             ax.plot(x[positive], y[positive], color=color, lw=0.8, alpha=0.85, label=label)
         ax.axvline(float(metrics.KNOTS[-1]), color="0.6", ls=":", lw=0.8)
         ax.set_title(f"{m.kind} (level {level})", fontsize=8)
@@ -106,7 +108,8 @@ def spectra_object(dataset, obj: str, path, level: int = 2, cache_dir=None) -> N
         ax.tick_params(labelsize=6)
     for ax in list(axes.flat)[len(chosen):]:
         ax.axis("off")
-    fig.suptitle(f"{obj}: spectra (dotted: last weight knot λ' = 0.05)", fontsize=10)
+    fig.suptitle(f"{obj}: normalized spectra, reference in grey (zero eigenvalues not shown; "
+                 "dotted: last weight knot λ' = 0.05)", fontsize=10)
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.88, wspace=0.3, hspace=0.55)
     _save(fig, path)
 
