@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse import csgraph
 from scipy.linalg import cython_lapack, lapack
 
 from .laplacian import laplacian, mesh_arrays
@@ -118,7 +119,28 @@ def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | 
 
 def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """All eigenvalues (ascending, negatives clipped to 0) of a symmetric sparse matrix and the
-    projections UᵀS of the signal S (N, k) on its orthonormal eigenvectors U, shape (N, k)."""
+    projections UᵀS of the signal S (N, k) on its orthonormal eigenvectors U, shape (N, k).
+
+    A matrix that is block diagonal (a mesh of several connected components, such as a surface
+    with floating outlier spheres) is solved block by block: the eigenpairs of a block diagonal
+    matrix are exactly those of its blocks, and the cost drops from N³ to Σ Nᵢ³.
+    """
+    n_blocks, labels = csgraph.connected_components(matrix, directed=False)
+    if n_blocks == 1:
+        return _block_eigen_projections(matrix, signal)
+    order = np.argsort(labels, kind="stable")
+    starts = np.searchsorted(labels[order], np.arange(n_blocks + 1))
+    matrix = sp.csr_matrix(matrix)
+    parts = [_block_eigen_projections(matrix[idx][:, idx], signal[idx])
+             for idx in (order[a:b] for a, b in zip(starts[:-1], starts[1:]))]
+    eigenvalues = np.concatenate([values for values, _ in parts])
+    projections = np.concatenate([proj for _, proj in parts])
+    ascending = np.argsort(eigenvalues, kind="stable")
+    return eigenvalues[ascending], projections[ascending]
+
+
+def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """eigen_projections of one connected block (dense LAPACK path)."""
     n = matrix.shape[0]
     signal = np.asfortranarray(signal, dtype=np.float64)
     if n == 1:

@@ -42,8 +42,16 @@ def seed_tetrahedron() -> trimesh.Trimesh:
     return trimesh.Trimesh(v, [[1, 2, 0], [3, 0, 2], [0, 1, 3], [2, 3, 1]], process=False)
 
 
+def with_floating_spheres() -> trimesh.Trimesh:
+    """A surface plus small spheres (two of them congruent), like outlyingReconNoise."""
+    spheres = [trimesh.creation.icosphere(subdivisions=1, radius=r).apply_translation([0.3 * i, 1, 0])
+               for i, r in enumerate([0.01, 0.02, 0.02, 0.05])]
+    return trimesh.util.concatenate([bunny(300)] + spheres)
+
+
 MESHES = {
     "sphere": lambda: trimesh.creation.icosphere(subdivisions=3),   # 642 vertices, degenerate
+    "components": with_floating_spheres,                             # block diagonal Laplacian
     "cube": cube,                                                    # right angles: zero weights
     "bunny": lambda: bunny(700),
     "seed": seed_tetrahedron,
@@ -72,7 +80,7 @@ def assert_same_spectrum(fast: Spectrum, values, amplitudes, total):
 
 
 @pytest.mark.parametrize("name, operator", [(name, "cotan") for name in MESHES]
-                         + [("sphere", "topology"), ("cube", "topology")])
+                         + [("sphere", "topology"), ("cube", "topology"), ("components", "topology")])
 def test_fast_path_matches_dense_eigh(name, operator):
     mesh = MESHES[name]()
     values, amplitudes = dense_spectrum(mesh, operator)
@@ -81,6 +89,19 @@ def test_fast_path_matches_dense_eigh(name, operator):
     clusters = assert_same_spectrum(fast, values, amplitudes, total)
     if name == "sphere":
         assert clusters < len(values) - 100      # the test really exercises degenerate clusters
+
+
+def test_components_are_solved_block_by_block(monkeypatch):
+    sizes = []
+    solve = engine._block_eigen_projections
+    monkeypatch.setattr(engine, "_block_eigen_projections",
+                        lambda matrix, signal: sizes.append(matrix.shape[0]) or solve(matrix, signal))
+    mesh = with_floating_spheres()
+    spec = spectrum(mesh)
+    assert sorted(sizes) == sorted([42] * 4 + [len(mesh.vertices) - 4 * 42])
+    assert np.all(np.diff(spec.eigenvalues) >= 0)
+    null = spec.eigenvalues <= 1e-9 * spec.eigenvalues.max()
+    assert np.count_nonzero(null) == 5                      # one zero eigenvalue per component
 
 
 def test_mrrr_fallback_matches_dense_eigh(monkeypatch):
