@@ -24,7 +24,7 @@ browser:
 	fi
 
 demo: $(STAMP)
-	$(BIN)/shape-grading build --profile default --out $(OUT)/default
+	$(BIN)/shape-grading run --profile default --out $(OUT)/default
 
 # Two pytest workers on two cores: one BLAS thread each, or they oversubscribe the machine.
 test: $(STAMP) browser
