@@ -40,6 +40,9 @@ SECONDS_PER_CUBED_VERTEX = 1.3e-10
 # Relative shift making T + sI numerically definite for the Cholesky factorization; eigenvalue
 # errors stay O(eps·‖T‖) and a smaller shift keeps the small eigenvectors sharper.
 _CHOLESKY_SHIFT = 1e-9
+# Relative eigenvalue gap below which eigenpairs count as one degenerate eigenspace: far above the
+# solver's round-off (~1e-14·max λ), far below the spacing of distinct eigenvalues of real meshes.
+DEGENERATE_GAP = 1e-10
 
 
 @dataclass(frozen=True)
@@ -100,7 +103,26 @@ def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = N
     check_size(len(vertices), max_vertices)
     signal = vertices - vertices.mean(axis=0)
     eigenvalues, projections = eigen_projections(laplacian((vertices, faces), operator), signal)
-    return Spectrum(eigenvalues, np.linalg.norm(projections, axis=1))
+    return Spectrum(eigenvalues, eigenspace_amplitudes(eigenvalues, projections))
+
+
+def eigenspace_amplitudes(eigenvalues: np.ndarray, projections: np.ndarray) -> np.ndarray:
+    """F_k = ‖u_kᵀX‖₂, made independent of the basis chosen inside degenerate eigenspaces.
+
+    Eigenvectors of a repeated eigenvalue (a symmetric mesh, identical floating spheres) are any
+    orthonormal basis of the eigenspace, so single F_k there depend on the solver, the thread
+    count and the vertex order; only the energy of the eigenspace, Σ F_k², is defined. Eigenvalues
+    closer than DEGENERATE_GAP·max λ to their neighbour form one cluster, and each member gets the
+    cluster's root mean square amplitude sqrt(Σ F_k² / m). Elsewhere F_k is unchanged.
+    """
+    amplitudes = np.linalg.norm(projections, axis=1)
+    if len(eigenvalues) < 2:
+        return amplitudes
+    gap = DEGENERATE_GAP * max(float(eigenvalues[-1]), np.finfo(float).tiny)
+    cluster = np.concatenate([[0], np.cumsum(np.diff(eigenvalues) > gap)])
+    energy = np.bincount(cluster, weights=amplitudes**2)
+    size = np.bincount(cluster)
+    return np.sqrt(energy / size)[cluster]
 
 
 def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | None = None) -> Spectrum:

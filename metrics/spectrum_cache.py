@@ -21,7 +21,7 @@ from .spectrum import Spectrum, check_size, compute_spectrum
 
 CACHE_ENV = "SHAPE_GRADING_CACHE"
 # Bump when the spectrum definition or engine changes in a way that alters stored values.
-CACHE_VERSION = "saucd-spectrum-v2"   # v2: connected components solved block by block
+CACHE_VERSION = "saucd-spectrum-v3"   # v3: block-by-block components, eigenspace amplitudes
 _MEMORY_ENTRIES = 256
 
 

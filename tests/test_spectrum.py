@@ -12,7 +12,7 @@ import pytest
 import scipy.linalg
 import trimesh
 
-from metrics import MeshTooLarge, Spectrum, laplacian, spectrum
+from metrics import MeshTooLarge, Spectrum, laplacian, saucd, spectrum
 
 engine = importlib.import_module("metrics.spectrum")   # the module (metrics.spectrum is the function)
 
@@ -102,6 +102,33 @@ def test_components_are_solved_block_by_block(monkeypatch):
     assert np.all(np.diff(spec.eigenvalues) >= 0)
     null = spec.eigenvalues <= 1e-9 * spec.eigenvalues.max()
     assert np.count_nonzero(null) == 5                      # one zero eigenvalue per component
+
+
+def shuffled(mesh: trimesh.Trimesh, seed: int = 0) -> trimesh.Trimesh:
+    """The same surface with its vertices renumbered."""
+    order = np.random.default_rng(seed).permutation(len(mesh.vertices))
+    return trimesh.Trimesh(mesh.vertices[order], np.argsort(order)[mesh.faces], process=False)
+
+
+@pytest.mark.parametrize("name", ["sphere", "components", "bunny"])
+def test_amplitudes_do_not_depend_on_vertex_order(name):
+    """Renumbering vertices changes the basis LAPACK picks inside degenerate eigenspaces (the
+    sphere's, the congruent floating spheres'); the reported amplitudes must not change."""
+    mesh = MESHES[name]()
+    a, b = spectrum(mesh), spectrum(shuffled(mesh))
+    total = np.linalg.norm(mesh.vertices - mesh.vertices.mean(axis=0))
+    assert np.abs(a.eigenvalues - b.eigenvalues).max() <= 1e-9 * a.eigenvalues.max()
+    assert np.abs(a.amplitudes - b.amplitudes).max() <= 1e-9 * total
+    reference = bunny(300)
+    assert saucd(shuffled(mesh), reference) == pytest.approx(saucd(mesh, reference), abs=1e-9)
+
+
+def test_degenerate_eigenspaces_share_their_energy():
+    values = np.array([0.0, 1.0, 1.0 + 1e-13, 1.0 + 2e-13, 2.0])
+    projections = np.array([[0, 0, 0], [3, 0, 0], [0, 4, 0], [0, 0, 0], [1, 1, 1.0]])
+    amplitudes = engine.eigenspace_amplitudes(values, projections)
+    assert amplitudes[1:4] == pytest.approx([np.sqrt(25 / 3)] * 3)
+    assert amplitudes[0] == 0 and amplitudes[4] == pytest.approx(np.sqrt(3))
 
 
 def test_mrrr_fallback_matches_dense_eigh(monkeypatch):
