@@ -440,3 +440,21 @@ def test_cli_rejects_unknown_objects(dataset, db, capsys):
                      "--objects", "cup,teapot"])
     assert code == 2
     assert "unknown object 'teapot'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("host, foreign_host_status", [("127.0.0.1", 400), ("0.0.0.0", 200)])
+def test_a_loopback_study_answers_only_to_loopback_host_names(dataset, db, monkeypatch, capsys,
+                                                              host, foreign_host_status):
+    """DNS rebinding: a page served from evil.example that resolves to 127.0.0.1 sends
+    'Host: evil.example'; a study bound to loopback refuses it."""
+    import uvicorn
+
+    from shape_grading.study import serve
+
+    served = {}
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kwargs: served.update(app=app))
+    serve(dataset, db, host=host, port=8123)
+    app = served["app"]
+    assert TestClient(app, base_url="http://127.0.0.1:8123").get("/").status_code == 200
+    assert TestClient(app, base_url="http://localhost:8123").get("/").status_code == 200
+    assert TestClient(app, base_url="http://evil.example:8123").get("/").status_code == foreign_host_status

@@ -26,6 +26,17 @@ def add_arguments(parser) -> None:
                          help="render style of this study (default diffuse)")
 
 
+# Host header names a loopback-bound study answers to (Starlette compares them without the port).
+LOOPBACK_NAMES = ("127.0.0.1", "localhost")
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a host name
+        return host == "localhost"
+
+
 def serve(dataset, db, host="127.0.0.1", port=8000, objects=None, render="diffuse",
           admin_token=None) -> None:
     """Build the app, print its URL and admin token, and run uvicorn until interrupted."""
@@ -33,15 +44,13 @@ def serve(dataset, db, host="127.0.0.1", port=8000, objects=None, render="diffus
 
     from .app import create_app
 
-    app = create_app(dataset, db, objects=objects, render=render, admin_token=admin_token)
+    app = create_app(dataset, db, objects=objects, render=render, admin_token=admin_token,
+                     allowed_hosts=LOOPBACK_NAMES if _is_loopback(host) else None)
     shown = f"[{host}]" if ":" in host else host
     print(f"Shape Grading study: http://{shown}:{port}/", flush=True)
     print(f"admin token (Authorization: Bearer ...): {app.state.admin_token}", flush=True)
     print(f"admin export: http://{shown}:{port}/api/admin/export", flush=True)
-    try:
-        if not ipaddress.ip_address(host).is_loopback:
-            print(f"warning: bound to {host}; other machines can reach this study", file=sys.stderr)
-    except ValueError:  # a host name
+    if not _is_loopback(host):
         print(f"warning: bound to {host}; other machines may reach this study", file=sys.stderr)
     uvicorn.run(app, host=host, port=port, log_level="warning")
 

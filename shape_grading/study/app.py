@@ -33,6 +33,7 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from ..dataset import Dataset
 from ..errors import ShapeGradingError
@@ -257,10 +258,17 @@ class Study:
             self.store.record(j.session, current, j.winner, response_ms=j.response_ms)
 
 
-def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token=None) -> FastAPI:
-    """The study's FastAPI app; ``app.state.admin_token`` guards ``/api/admin/*``."""
+def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token=None,
+               allowed_hosts=None) -> FastAPI:
+    """The study's FastAPI app; ``app.state.admin_token`` guards ``/api/admin/*``.
+
+    ``allowed_hosts``: Host header names accepted (others get 400), which stops DNS-rebinding
+    pages from reaching a loopback-bound study; None accepts any host.
+    """
     study = Study(dataset_dir, db_path, objects, render)
     app = FastAPI(title="Shape Grading study", docs_url=None, redoc_url=None, openapi_url=None)
+    if allowed_hosts is not None:
+        app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(allowed_hosts))
     app.state.study = study
     app.state.admin_token = admin_token or secrets.token_urlsafe(32)
 
