@@ -1,21 +1,17 @@
 """SAUCD (SPEC §4.5–4.8): area formula, difference pipeline, invariances, weights and weights files."""
 from __future__ import annotations
 
-import functools
 import json
-from pathlib import Path
 
-import fast_simplification
 import numpy as np
-import pymeshlab
 import pytest
 import trimesh
 
 from metrics import (KNOTS, Spectrum, SpectrumCache, WeightsError, knot_masses, load_weights, saucd,
                      saucd_from_spectra, weights_document)
 from metrics.saucd import difference_on_grid, normalized_spectrum, pruned, segment_areas
+from test_spectrum import bunny   # pymeshlab's sample bunny, decimated
 
-SAMPLES = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes"
 MEMORY = SpectrumCache(None)     # in-memory only: each mesh's spectrum is computed once here
 
 
@@ -111,14 +107,6 @@ def test_disjoint_spectra_reach_two():
     test = synthetic([0, 1, 2, 3, 4, 5, 6], [0, 0, 0, 0, 1, 1, 0])
     reference = synthetic([0, 1, 2, 3, 4, 5, 6], [0, 1, 1, 0, 0, 0, 0])
     assert np.isclose(saucd_from_spectra(test, reference), 2.0, rtol=1e-12)
-
-
-@functools.lru_cache
-def bunny(vertices: int) -> trimesh.Trimesh:
-    mesh = trimesh.load(SAMPLES / "bunny.obj", force="mesh")
-    v, f = fast_simplification.simplify(mesh.vertices, mesh.faces,
-                                        target_reduction=1 - vertices / len(mesh.vertices))
-    return trimesh.Trimesh(v, f, process=False)
 
 
 def noisy(mesh, sigma, seed):
