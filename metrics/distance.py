@@ -15,7 +15,6 @@ nearest-neighbour distances are computed once); :func:`compare` keeps a few rece
 """
 from __future__ import annotations
 
-import hashlib
 from collections import OrderedDict
 from functools import cached_property
 
@@ -23,20 +22,11 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from .meshdata import mesh_digest
+
 DEFAULT_SAMPLES = 30_000
 DEFAULT_SEED = 0
 DEFAULT_TAU = 0.01  # F-score threshold, as a fraction of D
-
-
-def mesh_digest(mesh: trimesh.Trimesh) -> bytes:
-    """SHA-256 of the float64 vertex and int64 face arrays (shape included)."""
-    h = hashlib.sha256()
-    v = np.ascontiguousarray(mesh.vertices, dtype="<f8")
-    f = np.ascontiguousarray(mesh.faces, dtype="<i8")
-    h.update(np.array(v.shape + f.shape, dtype="<i8").tobytes())
-    h.update(v.tobytes())
-    h.update(f.tobytes())
-    return h.digest()
 
 
 def bbox_diagonal(mesh: trimesh.Trimesh) -> float:

@@ -10,31 +10,11 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .meshdata import mesh_arrays
+
 OPERATORS = ("cotan", "topology")
 COT_CLAMP = 1e3          # each cotangent is clamped to [-COT_CLAMP, COT_CLAMP] (SPEC §4.2)
 AREA_FLOOR = 1e-12       # mixed areas are floored at AREA_FLOOR * mean(A) (SPEC §4.1)
-
-
-def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
-    """Return (vertices float64 C-order (N, 3), faces int64 C-order (M, 3)) of a mesh.
-
-    ``mesh`` is a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair of array-likes.
-    """
-    if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
-        vertices, faces = mesh.vertices, mesh.faces
-    else:
-        vertices, faces = mesh
-    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise ValueError(f"vertices must have shape (N, 3), got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise ValueError(f"faces must have shape (M, 3), got {faces.shape}")
-    if not np.isfinite(vertices).all():
-        raise ValueError("vertices contain non-finite coordinates")
-    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
-        raise ValueError(f"face index out of range for {len(vertices)} vertices")
-    return vertices, faces
 
 
 def _corner_geometry(vertices: np.ndarray, faces: np.ndarray):

@@ -30,7 +30,8 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.linalg import cython_lapack, lapack
 
-from .laplacian import laplacian, mesh_arrays
+from .laplacian import laplacian
+from .meshdata import mesh_arrays
 
 DEFAULT_MAX_VERTICES = 20_000
 MAX_VERTICES_ENV = "SHAPE_GRADING_MAX_VERTICES"

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .laplacian import OPERATORS, mesh_arrays
+from .laplacian import OPERATORS
+from .meshdata import mesh_arrays, mesh_digest
 from .spectrum import Spectrum, check_size, compute_spectrum
 
 CACHE_ENV = "SHAPE_GRADING_CACHE"
@@ -26,13 +27,9 @@ _MEMORY_ENTRIES = 256
 
 
 def spectrum_key(vertices: np.ndarray, faces: np.ndarray, operator: str) -> str:
-    """Hex sha256 identifying (mesh content, operator, cache version)."""
-    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
-    digest = hashlib.sha256()
-    digest.update(f"{CACHE_VERSION}\0{operator}\0{vertices.shape}\0{faces.shape}\0".encode())
-    digest.update(vertices.tobytes())
-    digest.update(faces.tobytes())
+    """Hex sha256 identifying (cache version, operator, mesh content)."""
+    digest = hashlib.sha256(f"{CACHE_VERSION}\0{operator}\0".encode())
+    digest.update(mesh_digest((vertices, faces)))
     return digest.hexdigest()
 
 

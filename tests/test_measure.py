@@ -137,7 +137,7 @@ def test_local_workers_get_a_share_of_the_blas_threads():
 def test_reference_spectra_are_computed_once_per_run(quick_dataset, tmp_path, monkeypatch):
     """With 3 meshes of one object: the reference's cotan and topology spectra are requested
     once each (then passed to every mesh task), each distorted mesh's once per operator."""
-    from metrics.distance import mesh_digest
+    from metrics.meshdata import mesh_digest
     from shape_grading.dataset import Dataset
 
     data = small_copy(quick_dataset, tmp_path / "data")
