@@ -226,17 +226,7 @@ class Benchmark:
         self._boot_cache: dict = {}
 
     def _directions(self, given):
-        out = {}
-        for m in self.metrics:
-            if given is not None and m in given:
-                out[m] = bool(given[m])
-                continue
-            import metrics  # the registry, only when the caller did not say
-            try:
-                out[m] = bool(metrics.get(m).lower_is_better)
-            except (KeyError, ValueError):
-                raise ValueError(f"metric {m!r}: direction unknown (pass lower_is_better)") from None
-        return out
+        return metric_directions(self.metrics, given)
 
     def _cells(self, table: pd.DataFrame, human: pd.DataFrame) -> dict:
         human = human.assign(key=human["kind"].astype(str) + "_" + human["level"].astype(str))
@@ -392,6 +382,27 @@ def benchmark(measure_table: pd.DataFrame, human_scores: pd.DataFrame,
 
 MEASURE_COLUMNS = ["object", "kind", "level", "metric", "value", "seconds", "error"]
 HUMAN_COLUMNS = ["object", "kind", "level", "miu"]
+
+
+def recorded_directions(info: dict) -> dict[str, bool]:
+    """metric → lower_is_better as ``measure.json`` (parsed into ``info``) records it."""
+    return {m: bool(v["lower_is_better"]) for m, v in info.get("metrics", {}).items()}
+
+
+def metric_directions(names, recorded: dict[str, bool] | None = None) -> dict[str, bool]:
+    """metric → lower_is_better: from ``recorded`` where it says, else the metrics registry;
+    ValueError for a metric neither knows."""
+    out = {}
+    for m in names:
+        if recorded is not None and m in recorded:
+            out[m] = bool(recorded[m])
+            continue
+        import metrics  # the registry, only when the caller did not say
+        try:
+            out[m] = bool(metrics.get(m).lower_is_better)
+        except (KeyError, ValueError):
+            raise ValueError(f"metric {m!r}: direction unknown (pass lower_is_better)") from None
+    return out
 
 
 def read_measure_table(path) -> pd.DataFrame:

@@ -25,7 +25,8 @@ import pandas as pd
 from tqdm import tqdm
 
 from . import figures, tables
-from .correlation import (CRITERIA, Benchmark, read_human_scores, read_measure_table)
+from .correlation import (CRITERIA, Benchmark, read_human_scores, read_measure_table,
+                          recorded_directions)
 from .dataset import Dataset
 from .errors import ShapeGradingError
 from .fileio import write_json, write_text
@@ -125,7 +126,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     weights_dir = Path(weights_dir) if weights_dir else None
     info_path = measure.parent / "measure.json"
     info = json.loads(info_path.read_text()) if info_path.is_file() else {}
-    lower = {m: v["lower_is_better"] for m, v in info.get("metrics", {}).items()}
+    lower = recorded_directions(info)
     human, provenance = read_human_scores(scores)
     simulation_path = scores.parent / SIMULATION_FILE
     simulation = json.loads(simulation_path.read_text()) if simulation_path.is_file() else None

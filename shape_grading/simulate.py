@@ -23,9 +23,9 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from tqdm import tqdm
 
+from .correlation import metric_directions, read_measure_table, recorded_directions
 from .dataset import Dataset
 from .errors import ShapeGradingError
 from .store import JudgmentStore
@@ -34,44 +34,22 @@ from .store import JudgmentStore
 def _lower_is_better(metric: str, table_path: Path) -> bool:
     """From ``measure.json`` beside the table, else from the metrics registry."""
     meta_path = table_path.parent / "measure.json"
-    if meta_path.is_file():
-        try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ShapeGradingError(f"{meta_path}: not valid JSON ({exc})") from None
-        entry = meta.get("metrics") if isinstance(meta, dict) else None
-        if isinstance(entry, dict) and isinstance(entry.get(metric), dict) \
-                and "lower_is_better" in entry[metric]:
-            return bool(entry[metric]["lower_is_better"])
-        flags = meta.get("lower_is_better") if isinstance(meta, dict) else None
-        if isinstance(flags, dict) and metric in flags:
-            return bool(flags[metric])
     try:
-        import metrics
-        return bool(metrics.get(metric).lower_is_better)
-    except (ImportError, KeyError, ValueError) as exc:
+        info = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    except json.JSONDecodeError as exc:
+        raise ShapeGradingError(f"{meta_path}: not valid JSON ({exc})") from None
+    try:
+        return metric_directions([metric], recorded_directions(info))[metric]
+    except ValueError as exc:
         raise ShapeGradingError(f"{table_path}: cannot tell whether {metric!r} is lower-is-better "
                                 f"(not in {meta_path.name} nor the metrics registry: {exc})") from None
-
-
-def _read_table(path: Path) -> pd.DataFrame:
-    if not path.is_file():
-        raise ShapeGradingError(f"{path}: no measure table (run 'shape-grading measure' first)")
-    try:
-        table = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
-    except Exception as exc:  # pandas raises many types for unreadable files
-        raise ShapeGradingError(f"{path}: unreadable measure table ({exc})") from None
-    missing = {"object", "kind", "level", "metric", "value"} - set(table.columns)
-    if missing:
-        raise ShapeGradingError(f"{path}: measure table lacks columns {', '.join(sorted(missing))}")
-    return table
 
 
 def latent_quality(dataset: Dataset, oracle: str = "levels", measure=None) -> dict[str, dict[str, float]]:
     """Per object, mesh name → standardized quality (mean 0, population std 1)."""
     if oracle != "levels":
         measure = Path(measure) if measure else dataset.root / "measure" / "metrics.csv"
-        table = _read_table(measure)
+        table = read_measure_table(measure)
         table = table[table["metric"] == oracle]
         if table.empty:
             raise ShapeGradingError(f"{measure}: no values of metric {oracle!r}")
