@@ -107,20 +107,26 @@ def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = N
     return Spectrum(eigenvalues, eigenspace_amplitudes(eigenvalues, projections))
 
 
+def eigenspace_clusters(eigenvalues: np.ndarray) -> np.ndarray:
+    """Cluster label (0, 1, ...) per eigenvalue (ascending): equal labels mark eigenvalues that
+    count as one degenerate eigenspace (neighbours closer than DEGENERATE_GAP·max λ)."""
+    if len(eigenvalues) < 2:
+        return np.zeros(len(eigenvalues), dtype=np.int64)
+    gap = DEGENERATE_GAP * max(float(eigenvalues[-1]), np.finfo(float).tiny)
+    return np.concatenate([[0], np.cumsum(np.diff(eigenvalues) > gap)])
+
+
 def eigenspace_amplitudes(eigenvalues: np.ndarray, projections: np.ndarray) -> np.ndarray:
     """F_k = ‖u_kᵀX‖₂, made independent of the basis chosen inside degenerate eigenspaces.
 
     Eigenvectors of a repeated eigenvalue (a symmetric mesh, identical floating spheres) are any
     orthonormal basis of the eigenspace, so single F_k there depend on the solver, the thread
-    count and the vertex order; only the energy of the eigenspace, Σ F_k², is defined. Eigenvalues
-    closer than DEGENERATE_GAP·max λ to their neighbour form one cluster, and each member gets the
-    cluster's root mean square amplitude sqrt(Σ F_k² / m). Elsewhere F_k is unchanged.
+    count and the vertex order; only the energy of the eigenspace, Σ F_k², is defined. Each member
+    of a cluster (eigenspace_clusters) gets the cluster's root mean square amplitude
+    sqrt(Σ F_k² / m). Elsewhere F_k is unchanged.
     """
     amplitudes = np.linalg.norm(projections, axis=1)
-    if len(eigenvalues) < 2:
-        return amplitudes
-    gap = DEGENERATE_GAP * max(float(eigenvalues[-1]), np.finfo(float).tiny)
-    cluster = np.concatenate([[0], np.cumsum(np.diff(eigenvalues) > gap)])
+    cluster = eigenspace_clusters(eigenvalues)
     energy = np.bincount(cluster, weights=amplitudes**2)
     size = np.bincount(cluster)
     return np.sqrt(energy / size)[cluster]
