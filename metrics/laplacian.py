@@ -62,6 +62,28 @@ def mixed_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.maximum(areas, floor)
 
 
+def clean_faces(faces: np.ndarray) -> tuple[np.ndarray, int]:
+    """Faces fit for a Laplacian, and how many were dropped: a face that uses a vertex twice, and
+    a repeat of an earlier face (the same three vertices in any order), are dropped; the first
+    occurrence and the face order are kept. Vertices are never touched (no renumbering), so the
+    Laplacian keeps one row per input vertex.
+    """
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    corners = np.sort(faces, axis=1)
+    proper = (corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2])
+    _, first = np.unique(corners, axis=0, return_index=True)
+    unique = np.zeros(len(faces), dtype=bool)
+    unique[first] = True
+    keep = proper & unique
+    return faces[keep], int(len(faces) - keep.sum())
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area of every face, (M,), in units²."""
+    p = vertices[faces]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+
 def _symmetric_sum(i: np.ndarray, j: np.ndarray, values: np.ndarray, n: int) -> sp.csr_matrix:
     """Exactly symmetric (n, n) CSR matrix with values summed per unordered pair {i, j}, i ≠ j."""
     keep = i != j                      # a face with a repeated vertex has no edge there
@@ -101,8 +123,10 @@ def laplacian(mesh, operator: str = "cotan") -> sp.csr_matrix:
 
     ``"cotan"``: the revised DLBO (seed Eq. 15), L_ij = −w_ij/√(A_i A_j), L_ii = Σ_j w_ij/√(A_i A_j),
     positive semidefinite with L·1 = 0. ``"topology"``: the graph Laplacian D − A of the edges.
+    Faces go through :func:`clean_faces` first.
     """
     vertices, faces = mesh_arrays(mesh)
+    faces, _ = clean_faces(faces)
     if operator == "cotan":
         areas = mixed_areas(vertices, faces)
         weights = cotan_edge_weights(vertices, faces)

@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.linalg import cython_lapack, lapack
 
-from .laplacian import laplacian
+from .laplacian import clean_faces, face_areas, laplacian
 from .meshdata import mesh_arrays
 
 DEFAULT_MAX_VERTICES = 20_000
@@ -46,17 +46,55 @@ _CHOLESKY_SHIFT = 1e-9
 DEGENERATE_GAP = 1e-10
 
 
+# Conditioning warnings (issue 10): a face this much smaller than the mean face, or a largest
+# eigenvalue this many times the median one, marks a spectrum driven by a few bad triangles.
+WARN_MIN_FACE_AREA_RATIO = 1e-8
+WARN_EIGENVALUE_RATIO = 1e4
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """How well posed a spectrum is. ``faces_dropped``: faces removed by ``clean_faces``;
+    ``min_face_area_ratio``: smallest face area over the mean face area (after clean-up);
+    ``eigenvalue_ratio``: largest eigenvalue over the median eigenvalue (inf if the median is 0).
+    """
+
+    faces_dropped: int
+    min_face_area_ratio: float
+    eigenvalue_ratio: float
+
+    @classmethod
+    def of(cls, faces_dropped: int, min_face_area_ratio: float, eigenvalues: np.ndarray):
+        median = float(np.median(eigenvalues)) if len(eigenvalues) else 0.0
+        ratio = float(eigenvalues[-1]) / median if median > 0 else float("inf")
+        return cls(int(faces_dropped), float(min_face_area_ratio), ratio)
+
+    @property
+    def warning(self) -> str:
+        """Empty when fine, else the reasons the spectrum looks ill-conditioned, '; '-joined."""
+        reasons = []
+        if self.faces_dropped:
+            reasons.append(f"{self.faces_dropped} degenerate or duplicate faces dropped")
+        if self.min_face_area_ratio < WARN_MIN_FACE_AREA_RATIO:
+            reasons.append(f"smallest face {self.min_face_area_ratio:.1e} x mean face area")
+        if self.eigenvalue_ratio > WARN_EIGENVALUE_RATIO:
+            reasons.append(f"max eigenvalue {self.eigenvalue_ratio:.1e} x median")
+        return "; ".join(reasons)
+
+
 @dataclass(frozen=True)
 class Spectrum:
     """Spectrum of a mesh before pruning and normalization.
 
     ``eigenvalues``: all N eigenvalues of the Laplacian, ascending, ≥ 0 (1/units² for the cotan
     operator, dimensionless for the topology operator). ``amplitudes``: F_k = ‖u_kᵀ X‖₂ ≥ 0 with
-    X the centred vertex coordinates (units of the mesh), one per eigenvalue.
+    X the centred vertex coordinates (units of the mesh), one per eigenvalue. ``conditioning``:
+    diagnostics of the mesh and spectrum (None for a spectrum given by hand).
     """
 
     eigenvalues: np.ndarray
     amplitudes: np.ndarray
+    conditioning: Conditioning | None = None
 
     def __post_init__(self):
         for name in ("eigenvalues", "amplitudes"):      # private read-only copies: safe to cache
@@ -102,9 +140,13 @@ def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = N
     """Spectrum of a mesh (SPEC §4.4), computed without any cache."""
     vertices, faces = mesh_arrays(mesh)
     check_size(len(vertices), max_vertices)
+    faces, dropped = clean_faces(faces)
     signal = vertices - vertices.mean(axis=0)
     eigenvalues, projections = eigen_projections(laplacian((vertices, faces), operator), signal)
-    return Spectrum(eigenvalues, eigenspace_amplitudes(eigenvalues, projections))
+    areas = face_areas(vertices, faces)
+    area_ratio = float(areas.min() / areas.mean()) if len(areas) and areas.mean() > 0 else 0.0
+    return Spectrum(eigenvalues, eigenspace_amplitudes(eigenvalues, projections),
+                    Conditioning.of(dropped, area_ratio, eigenvalues))
 
 
 def eigenspace_clusters(eigenvalues: np.ndarray) -> np.ndarray:

@@ -1,6 +1,7 @@
 """On-disk cache of mesh spectra (λ, F) — never eigenvectors (SPEC §4, issue 3).
 
-Entry: ``{cache_dir}/{key}.npz`` with arrays ``eigenvalues`` and ``amplitudes``; ``key`` is the
+Entry: ``{cache_dir}/{key}.npz`` with arrays ``eigenvalues`` and ``amplitudes`` and the scalars
+``faces_dropped`` and ``min_face_area_ratio`` of its ``Conditioning``; ``key`` is the
 sha256 of a version tag, the operator, the array shapes, the vertex bytes (float64, C order) and
 the face bytes (int64, C order). Entries are written atomically (temporary file + rename), so a
 reader never sees half a file; an unreadable or inconsistent entry is recomputed and replaced.
@@ -18,11 +19,11 @@ import numpy as np
 
 from .laplacian import OPERATORS
 from .meshdata import mesh_arrays, mesh_digest
-from .spectrum import Spectrum, check_size, compute_spectrum
+from .spectrum import Conditioning, Spectrum, check_size, compute_spectrum
 
 CACHE_ENV = "SHAPE_GRADING_CACHE"
 # Bump when the spectrum definition or engine changes in a way that alters stored values.
-CACHE_VERSION = "saucd-spectrum-v3"   # v3: block-by-block components, eigenspace amplitudes
+CACHE_VERSION = "saucd-spectrum-v4"   # v4: face clean-up, conditioning diagnostics
 _MEMORY_ENTRIES = 256
 
 
@@ -85,11 +86,14 @@ class SpectrumCache:
             with np.load(path, allow_pickle=False) as stored:
                 eigenvalues = np.array(stored["eigenvalues"], dtype=np.float64)
                 amplitudes = np.array(stored["amplitudes"], dtype=np.float64)
+                faces_dropped = int(stored["faces_dropped"])
+                min_face_area_ratio = float(stored["min_face_area_ratio"])
             _validate(eigenvalues, amplitudes, n_vertices)
         except Exception:  # noqa: BLE001 - any unreadable or inconsistent file is recomputed
             self.corrupt += 1
             return None
-        return Spectrum(eigenvalues, amplitudes)
+        return Spectrum(eigenvalues, amplitudes,
+                        Conditioning.of(faces_dropped, min_face_area_ratio, eigenvalues))
 
     def _store(self, key: str, value: Spectrum) -> None:
         """Write the entry atomically: a temporary file in the same folder, then rename."""
@@ -98,7 +102,9 @@ class SpectrumCache:
         handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{key}.", suffix=".tmp")
         try:
             with os.fdopen(handle, "wb") as stream:
-                np.savez(stream, eigenvalues=value.eigenvalues, amplitudes=value.amplitudes)
+                c = value.conditioning
+                np.savez(stream, eigenvalues=value.eigenvalues, amplitudes=value.amplitudes,
+                         faces_dropped=c.faces_dropped, min_face_area_ratio=c.min_face_area_ratio)
                 stream.flush()
                 os.fsync(stream.fileno())
             os.replace(temporary, path)

@@ -36,13 +36,16 @@ def test_miss_then_hit_on_disk_and_in_memory(tmp_path, mesh):
     assert np.array_equal(from_disk.amplitudes, first.amplitudes)
 
 
-def test_entry_holds_only_eigenvalues_and_amplitudes(tmp_path, mesh):
-    SpectrumCache(tmp_path).get_or_compute(mesh, "cotan")
+def test_entry_holds_only_eigenvalues_amplitudes_and_conditioning(tmp_path, mesh):
+    computed = SpectrumCache(tmp_path).get_or_compute(mesh, "cotan")
     (entry,) = tmp_path.iterdir()
     with np.load(entry) as stored:
-        assert sorted(stored.files) == ["amplitudes", "eigenvalues"]
+        assert sorted(stored.files) == ["amplitudes", "eigenvalues", "faces_dropped",
+                                        "min_face_area_ratio"]
         assert stored["eigenvalues"].shape == (len(mesh.vertices),)
-    assert entry.stat().st_size < 2 * len(mesh.vertices) * 8 + 1000
+        assert stored["faces_dropped"].shape == stored["min_face_area_ratio"].shape == ()
+    assert SpectrumCache(tmp_path).get_or_compute(mesh, "cotan").conditioning == computed.conditioning
+    assert entry.stat().st_size < 2 * len(mesh.vertices) * 8 + 2000   # npz headers of 4 arrays
 
 
 def test_key_depends_on_content_and_operator(tmp_path, mesh):
