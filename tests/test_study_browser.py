@@ -50,15 +50,17 @@ VIEWS = ["view-left", "view-right", "view-reference"]
 
 
 class Server:
-    """uvicorn serving ``app`` on a free 127.0.0.1 port in a background thread."""
+    """uvicorn serving ``app`` on a free port of ``host`` (default 127.0.0.1) in a background
+    thread; entering gives the base URL."""
 
-    def __init__(self, app):
+    def __init__(self, app, host="127.0.0.1"):
         import uvicorn
 
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+            s.bind((host, 0))
             self.port = s.getsockname()[1]
-        self.server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=self.port,
+        self.host = f"[{host}]" if ":" in host else host
+        self.server = uvicorn.Server(uvicorn.Config(app, host=host, port=self.port,
                                                     log_level="warning"))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
@@ -68,7 +70,7 @@ class Server:
         while not self.server.started:
             assert time.monotonic() < deadline, "uvicorn did not start"
             time.sleep(0.05)
-        return f"http://127.0.0.1:{self.port}/"
+        return f"http://{self.host}:{self.port}/"
 
     def __exit__(self, *exc):
         self.server.should_exit = True

@@ -26,8 +26,9 @@ def add_arguments(parser) -> None:
                          help="render style of this study (default diffuse)")
 
 
-# Host header names a loopback-bound study answers to (Starlette compares them without the port).
-LOOPBACK_NAMES = ("127.0.0.1", "localhost")
+# Host header names a loopback-bound study answers to (Starlette compares them without the port;
+# an IPv6 literal keeps its brackets, as in "Host: [::1]:8000").
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
 
 
 def _is_loopback(host: str) -> bool:

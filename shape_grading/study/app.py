@@ -13,7 +13,8 @@ and accepts a judgment only for that pair; left/right placement is a determinist
 (session, round, pair). Judgments go through :meth:`JudgmentStore.record` (one transaction each).
 
 Errors: every bad request gets a 4xx JSON ``{"error": message}``; a judgment the tournament refuses
-is 409, a malformed one 400/422, an unknown token 401, an unknown mesh 404, a body over 16 KiB 413.
+is 409, a malformed one 400/422, an unknown token 401, an unknown mesh 404, a body over 16 KiB 413
+(counted as it arrives, so a chunked body is refused before more than 16 KiB of it is read).
 """
 from __future__ import annotations
 
@@ -81,6 +82,51 @@ def _validation_message(exc: RequestValidationError) -> str:
         where = ".".join(str(x) for x in e.get("loc", ()) if x != "body") or "body"
         parts.append(f"{where}: {e.get('msg', 'invalid')}")
     return "; ".join(parts) or "invalid request"
+
+
+class BodyLimit:
+    """Pure ASGI middleware: a request body over ``max_bytes`` gets 413 before more is read.
+
+    A Content-Length over the limit is refused at once; otherwise the body is read as it arrives
+    (chunked or not) and the request refused as soon as the bytes received pass the limit, so a
+    100 MB chunked body costs at most one chunk beyond the limit. An accepted body (at most
+    ``max_bytes``, kept in memory) is replayed to the app. The 413 closes the connection, so the
+    server does not drain the rest.
+    """
+
+    def __init__(self, app, max_bytes: int = MAX_BODY_BYTES):
+        self.app, self.max_bytes = app, max_bytes
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        length = dict(scope["headers"]).get(b"content-length")
+        if length is not None and (not length.isdigit() or int(length) > self.max_bytes):
+            return await self._refuse(scope, receive, send)
+        body, more = bytearray(), True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":  # the client went away
+                return None
+            body += message.get("body", b"")
+            if len(body) > self.max_bytes:
+                return await self._refuse(scope, receive, send)
+            more = message.get("more_body", False)
+        replayed = False
+
+        async def replay():
+            nonlocal replayed
+            if replayed:
+                return await receive()
+            replayed = True
+            return {"type": "http.request", "body": bytes(body), "more_body": False}
+
+        return await self.app(scope, replay, send)
+
+    async def _refuse(self, scope, receive, send):
+        response = _error(413, f"request body larger than {self.max_bytes} bytes")
+        response.headers.update({"Connection": "close", **SECURITY_HEADERS})
+        await response(scope, receive, send)
 
 
 class TokenTable:
@@ -290,13 +336,12 @@ def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token
         return _error(400, str(exc))
 
     @app.middleware("http")
-    async def _limit_body(request: Request, call_next):
-        length = request.headers.get("content-length")
-        if length is not None and (not length.isdigit() or int(length) > MAX_BODY_BYTES):
-            return _error(413, f"request body larger than {MAX_BODY_BYTES} bytes")
+    async def _security_headers(request: Request, call_next):
         response = await call_next(request)
         response.headers.update(SECURITY_HEADERS)
         return response
+
+    app.add_middleware(BodyLimit, max_bytes=MAX_BODY_BYTES)  # outermost: before any body read
 
     def subject_of(authorization: str | None) -> int:
         if not authorization or not authorization.startswith("Bearer "):
