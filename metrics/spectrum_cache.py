@@ -3,14 +3,15 @@
 Entry: ``{cache_dir}/{key}.npz`` with arrays ``eigenvalues`` and ``amplitudes``; ``key`` is the
 sha256 of a version tag, the operator, the array shapes, the vertex bytes (float64, C order) and
 the face bytes (int64, C order). Entries are written atomically (temporary file + rename), so a
-reader never sees half a file; an unreadable or inconsistent entry is recomputed and replaced.
+reader never sees half a file, with the mode a plain ``open()`` gives (0666 & ~umask) so a
+shared cache folder stays readable; an unreadable or inconsistent entry is recomputed and replaced.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
+import secrets
 from collections import OrderedDict
 from pathlib import Path
 
@@ -95,7 +96,8 @@ class SpectrumCache:
         """Write the entry atomically: a temporary file in the same folder, then rename."""
         path = self.path_for(key)
         path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{key}.", suffix=".tmp")
+        temporary = path.parent / f".{key}.{secrets.token_hex(8)}.tmp"
+        handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
         try:
             with os.fdopen(handle, "wb") as stream:
                 np.savez(stream, eigenvalues=value.eigenvalues, amplitudes=value.amplitudes)
@@ -103,7 +105,7 @@ class SpectrumCache:
                 os.fsync(stream.fileno())
             os.replace(temporary, path)
         except BaseException:
-            Path(temporary).unlink(missing_ok=True)
+            temporary.unlink(missing_ok=True)
             raise
 
 

@@ -1,6 +1,7 @@
 """Atomic file writes: write beside the target, fsync, then rename over it.
 
 A crash or an exception mid-write leaves the previous file (or none), never a half-written one.
+Files get the mode a plain ``open(path, "w")`` gives (0666 & ~umask), so outputs can be shared.
 """
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import contextlib
 import hashlib
 import json
 import os
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Iterator
 
@@ -18,9 +19,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it to ``path`` on success."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp)
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    # O_EXCL: never reuse an existing file; mode 0o666 lets the kernel apply the umask
+    # (mkstemp would give 0600, which the rename would keep)
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     try:
         yield tmp
         with open(tmp, "rb+") as fh:
