@@ -455,6 +455,7 @@ def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
     if scores["level"].isna().any():
         raise ShapeGradingError(f"{path}: a row has no level")
     scores["level"] = scores["level"].astype(int)
+    _refuse_duplicates(scores, path)
     sidecar = path.with_suffix(".json")
     info = {}
     if sidecar.is_file():
@@ -466,3 +467,33 @@ def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
         "observers" in scores and (scores["observers"] == "simulated observers").any())
     info["observers"] = "simulated observers" if simulated else "human"
     return scores, info
+
+
+def _refuse_duplicates(scores: pd.DataFrame, path) -> None:
+    """ShapeGradingError naming the meshes scored twice and their rows (file line numbers)."""
+    keys = ["object", "kind", "level"]
+    twice = scores[scores.duplicated(keys, keep=False)]
+    if twice.empty:
+        return
+    groups = [f"{o}_{k}_{lv} (rows {', '.join(str(i + 2) for i in rows.index)})"
+              for (o, k, lv), rows in twice.groupby(keys, sort=False)]
+    more = f" and {len(groups) - 3} more" if len(groups) > 3 else ""
+    raise ShapeGradingError(f"{path}: duplicate score rows for {'; '.join(groups[:3])}{more}")
+
+
+def scored_objects(objects, human: pd.DataFrame, path, allow_missing: bool = False
+                   ) -> tuple[list[str], list[str]]:
+    """(scored, missing): which of ``objects`` the human scores cover.
+
+    An object without scores would count as n/a = 0 in every average, so it is an error naming
+    the objects unless ``allow_missing``, in which case averages are taken over the scored ones.
+    """
+    have = set(human["object"])
+    scored = [o for o in objects if o in have]
+    missing = [o for o in objects if o not in have]
+    if missing and not allow_missing:
+        raise ShapeGradingError(
+            f"{path}: no human scores for object(s) {', '.join(missing)} (they would count as 0 "
+            f"in every average); score them, or pass --allow-missing to average over the "
+            f"{len(scored)} scored object(s)")
+    return scored, missing

@@ -316,6 +316,8 @@ def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", s
             f"unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
     if scheduler and executor != "dask":
         raise ShapeGradingError("--scheduler needs --executor dask")
+    if not samples >= 1:
+        raise ShapeGradingError(f"--samples must be at least 1, got {samples}")
     csv = Path(out) if out else dataset.root / "measure" / "metrics.csv"
     cache_dir = Path(cache_dir or os.environ.get(CACHE_ENV) or dataset.root / "cache" / "spectra")
     ssfid_weights = ssfid_weights or os.environ.get("SHAPE_GRADING_SSFID_WEIGHTS") or None

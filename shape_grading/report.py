@@ -1,6 +1,7 @@
 """``shape-grading report``: correlation tables, figures and ``index.html`` (SPEC §7, §8).
 
-Inputs: the dataset folder, the measure table (default ``DATASET/measure/metrics.csv``), the
+Inputs: the dataset folder, the measure table (default: where ``measure`` or ``run`` put it, see
+:func:`shape_grading.run.measure_table_for`), the
 human scores (default ``DATASET/human/human_scores.csv``) and optionally the ``train-weights``
 folder holding ``heldout_scores.csv`` (default ``DATASET/weights`` when it exists).
 
@@ -13,6 +14,10 @@ Outputs in ``OUT``: ``benchmark.csv`` (the tidy table, with an ``observers`` col
 ``tables/{criterion}.md|.tex|.csv``, ``kinds.csv`` (per-kind breakdown), ``paired_tests.csv``,
 ``figures/*.png``, ``report.json`` (counts and settings) and ``index.html``. When any score
 came from simulated observers every table and the page say so at the top.
+
+Every measured object must have human scores (an unscored object would count as 0 in every
+average); with ``allow_missing`` the unscored objects are left out and every table says over how
+many objects it averages.
 """
 from __future__ import annotations
 
@@ -26,7 +31,7 @@ from tqdm import tqdm
 
 from . import figures, tables
 from .correlation import (CRITERIA, Benchmark, read_human_scores, read_measure_table,
-                          recorded_directions)
+                          recorded_directions, scored_objects)
 from .dataset import Dataset
 from .errors import ShapeGradingError
 from .fileio import write_json, write_text
@@ -108,18 +113,21 @@ def _paired_tests(bench: Benchmark, tidy: pd.DataFrame) -> pd.DataFrame:
 
 def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: int = 1000,
            seed: int = 0, contact_sheets: bool = True, progress: bool = True,
-           draw: bool = True) -> Path:
+           draw: bool = True, allow_missing: bool = False) -> Path:
     """Write the report into ``out``; return the path of its ``index.html``.
 
     ``draw=False`` skips every figure (tables and page only); ``contact_sheets=False`` only the
-    rendered contact sheets.
+    rendered contact sheets; ``allow_missing`` averages over the objects that have scores.
     """
     if n_boot < 0:
         raise ShapeGradingError(f"--bootstrap must be >= 0, got {n_boot}")
     started = time.perf_counter()
     ds = Dataset(dataset)
     out = Path(out)
-    measure = Path(measure) if measure else ds.root / "measure" / "metrics.csv"
+    if measure is None:
+        from .run import measure_table_for
+        measure = measure_table_for(ds.root)
+    measure = Path(measure)
     scores = Path(scores) if scores else ds.root / "human" / "human_scores.csv"
     if weights_dir is None and (ds.root / "weights").is_dir():
         weights_dir = ds.root / "weights"
@@ -132,6 +140,10 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     simulation = json.loads(simulation_path.read_text()) if simulation_path.is_file() else None
     note = observers_note(provenance, simulation)
     table, labels, weighted_text = _with_heldout(read_measure_table(measure), weights_dir, info)
+    scored, unscored = scored_objects(list(dict.fromkeys(table["object"])), human, scores,
+                                      allow_missing)
+    table = table[table["object"].isin(scored)]
+    scope = _scope(scored, unscored)
 
     bench = Benchmark(table, human, lower, n_boot=n_boot, seed=seed)
     if not any(cell.x.size for cell in bench.cells.values()):
@@ -140,7 +152,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     tidy = bench.table()
     tidy_out = tidy.assign(observers=note or "human")
     write_text(out / "benchmark.csv", tidy_out.to_csv(index=False, float_format="%.6f"))
-    written = tables.write_tables(tidy, out / "tables", CRITERIA, note, labels)
+    written = tables.write_tables(tidy, out / "tables", CRITERIA, note, labels, scope)
     kinds = bench.kind_breakdown()
     write_text(out / "kinds.csv", kinds.assign(observers=note or "human").to_csv(
         index=False, float_format="%.6f"))
@@ -159,7 +171,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
             figures.weights_figure(weights_doc, fig_dir / "weights.png")
     contact_sheets = contact_sheets and draw
     cache_dir = info.get("spectrum_cache") or ds.root / "cache" / "spectra"
-    for obj in tqdm(ds.objects if draw else [], desc="report figures", unit="object",
+    for obj in tqdm(_drawn(ds, unscored) if draw else [], desc="report figures", unit="object",
                     disable=not progress):
         figures.scatter_object(bench, obj, fig_dir / f"scatter_{obj}.png", labels, note or "")
         try:
@@ -170,7 +182,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
             from .render import contact_sheet
             contact_sheet(ds, obj, fig_dir / f"contact_{obj}.png")
 
-    counts = _counts(tidy, bench)
+    counts = dict(_counts(tidy, bench), objects_without_scores=unscored)
     summary = {"format": "shape-grading-report/1", "dataset": str(ds.root),
                "measure": str(measure), "scores": str(scores),
                "weights_dir": str(weights_dir) if weights_dir else None,
@@ -182,8 +194,21 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     write_json(out / "report.json", summary)
     index = out / "index.html"
     write_text(index, _page(ds, tidy, labels, note, simulation, written, kinds, paired,
-                            weights_doc, counts, summary, draw, contact_sheets))
+                            weights_doc, counts, summary, draw, contact_sheets, scope))
     return index
+
+
+def _scope(scored: list[str], unscored: list[str]) -> str | None:
+    """The sentence saying which objects the averages cover (None when all have scores)."""
+    if not unscored:
+        return None
+    return (f"Averages over the {len(scored)} of {len(scored) + len(unscored)} objects with human "
+            f"scores (none for {', '.join(unscored)}).")
+
+
+def _drawn(ds: Dataset, unscored: list[str]) -> list[str]:
+    """The dataset's objects that get per-object figures: those with human scores."""
+    return [o for o in ds.objects if o not in unscored]
 
 
 def _counts(tidy: pd.DataFrame, bench: Benchmark) -> dict:
@@ -208,7 +233,7 @@ img{max-width:100%;border:1px solid #eee}"""
 
 
 def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_doc, counts,
-          summary, draw, contact_sheets) -> str:
+          summary, draw, contact_sheets, scope=None) -> str:
     def rel(path):
         return escape(str(Path(path).relative_to(Path(written[HEADLINE]["md"]).parent.parent)))
 
@@ -230,13 +255,15 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
     missing = ", ".join(f"{m}: {n}" for m, n in counts["missing_meshes"].items() if n) or "none"
     parts.append(f"<p>Undefined correlations (n/a, counted as 0 in the averages) — {na}. "
                  f"Unavailable metrics: {escape(unavailable)}. Meshes left out for a missing "
-                 f"value or score: {escape(missing)}.</p>")
+                 f"value or score: {escape(missing)}.</p>"
+                 + (f"<p class=banner>{escape(scope)}</p>" if scope else ""))
     for criterion in CRITERIA:
         files = " · ".join(f"<a href='{rel(p)}'>{fmt}</a>"
                            for fmt, p in written[criterion].items())
         parts.append(f"<h2>{escape(tables.TITLES[criterion])}</h2>"
                      + (f"<p class=small>{escape(note)}</p>" if note else "")
-                     + tables.html(tidy, criterion, labels) + f"<p class=small>{files}</p>")
+                     + tables.html(tidy, criterion, labels, scope)
+                     + f"<p class=small>{files}</p>")
     parts.append("<h2>Average SROCC with 95 % bootstrap intervals</h2>"
                  "<p class=small>Meshes resampled with replacement within each object "
                  f"({summary['bootstrap']['replicates']} replicates, seed "
@@ -280,7 +307,7 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
             parts.append(f"<tr><th>{escape(obj)}</th><td>{_fmt(w)}</td><td>{_fmt(p)}</td></tr>")
         parts.append("</table>")
     parts.append("<h2>Per object</h2>" if draw else "")
-    for obj in ds.objects if draw else []:
+    for obj in _drawn(ds, counts["objects_without_scores"]) if draw else []:
         parts.append(f"<h3>{escape(obj)}</h3><img src='figures/scatter_{escape(obj)}.png'>"
                      f"<img src='figures/spectra_{escape(obj)}.png'>")
         if contact_sheets:
@@ -300,7 +327,8 @@ def _fmt(value) -> str:
 
 def add_arguments(parser) -> None:
     parser.add_argument("--dataset", required=True, help="dataset folder")
-    parser.add_argument("--measure", help="metrics table (default DATASET/measure/metrics.csv)")
+    parser.add_argument("--measure", help="metrics table (default DATASET/measure/metrics.csv, "
+                        "or OUT/measure/metrics.csv for a dataset that 'run' built in OUT/dataset)")
     parser.add_argument("--scores", help="human_scores.csv (default DATASET/human/"
                         "human_scores.csv)")
     parser.add_argument("--weights-dir", help="train-weights output folder with "
@@ -313,11 +341,14 @@ def add_arguments(parser) -> None:
                         help="skip rendering the contact sheets")
     parser.add_argument("--no-figures", action="store_true",
                         help="tables and page only, no figures")
+    parser.add_argument("--allow-missing", action="store_true",
+                        help="average over the objects that have human scores (default: an "
+                        "object without scores is an error)")
 
 
 def main(args) -> int:
     index = report(args.dataset, args.out, args.measure, args.scores, args.weights_dir,
                    args.bootstrap, args.seed, not args.no_contact_sheets,
-                   draw=not args.no_figures)
+                   draw=not args.no_figures, allow_missing=args.allow_missing)
     print(index)
     return 0

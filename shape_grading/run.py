@@ -34,9 +34,25 @@ from .report import SIMULATION_FILE
 from .train import DEFAULT_EPSILON, HELDOUT_FILE
 
 STATE_FILE = "run-state.json"
+MEASURE_TABLE = Path("measure", "metrics.csv")  # under OUT
 SOURCE_FILE = "source.json"  # which judgment database state the scores were computed from
 PROFILES = {"quick": {"subjects": 4, "bootstrap": 200},
             "default": {"subjects": 12, "bootstrap": 1000}}
+
+
+def measure_table_for(dataset) -> Path:
+    """The metrics table of a dataset folder, where the pipeline puts it.
+
+    ``DATASET/measure/metrics.csv`` (what ``measure`` writes by default) when it exists; else, for
+    a dataset that ``run`` built (``OUT/dataset`` beside ``OUT/run-state.json``), the table ``run``
+    writes, ``OUT/measure/metrics.csv``; else ``DATASET/measure/metrics.csv`` (absent).
+    """
+    root = Path(dataset)
+    own = root / "measure" / "metrics.csv"
+    runs = root.parent / MEASURE_TABLE
+    if not own.is_file() and (root.parent / STATE_FILE).is_file() and runs.is_file():
+        return runs
+    return own
 
 
 def _fingerprint(inputs, settings) -> str:
@@ -140,15 +156,18 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
 def run(profile: str = "default", dataset=None, out=None, jobs: int | None = None,
         subjects: int | None = None, oracle: str = "levels", noise: float = 0.5, seed: int = 0,
         bootstrap: int | None = None, epsilon: float = DEFAULT_EPSILON,
-        progress: bool = True, say=None) -> Path:
-    """The whole pipeline; returns the report's ``index.html``."""
+        progress: bool = True, say=None, allow_missing: bool = False) -> Path:
+    """The whole pipeline; returns the report's ``index.html`` (``allow_missing``: see report)."""
     from .build import build_dataset
     from .measure import measure
     from .report import report
     from .train import train_weights
 
+    from .simulate import check_oracle
+
     if profile not in PROFILES:
         raise ShapeGradingError(f"unknown profile {profile!r} (choose from {', '.join(PROFILES)})")
+    check_oracle(oracle)
     say = say or (lambda text: print(text, file=sys.stderr))
     subjects = PROFILES[profile]["subjects"] if subjects is None else subjects
     bootstrap = PROFILES[profile]["bootstrap"] if bootstrap is None else bootstrap
@@ -164,7 +183,7 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
     Dataset(ds_dir)  # clear error when the folder is not a dataset
 
     steps = _Steps(out, say)
-    metrics_csv = out / "measure" / "metrics.csv"
+    metrics_csv = out / MEASURE_TABLE
     knots_csv = metrics_csv.parent / "knot_masses.csv"
     measure_json = metrics_csv.parent / "measure.json"
 
@@ -209,9 +228,10 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
         say(f"report: -> {report_dir}")
         report(ds_dir, report_dir, metrics_csv, scores_csv,
                weights.parent if weights.is_file() else None, n_boot=bootstrap, seed=seed,
-               progress=progress)
+               progress=progress, allow_missing=allow_missing)
 
-    steps.run("report", [index], inputs, {"bootstrap": bootstrap, "seed": seed}, do_report)
+    steps.run("report", [index], inputs,
+              {"bootstrap": bootstrap, "seed": seed, "allow_missing": allow_missing}, do_report)
     say(f"run: done in {time.perf_counter() - started:.1f} s")
     return index
 
@@ -234,11 +254,15 @@ def add_arguments(parser) -> None:
                         "default: 1000)")
     parser.add_argument("--epsilon", type=float, default=DEFAULT_EPSILON,
                         help=f"soft-rank regularization for train-weights ({DEFAULT_EPSILON})")
+    parser.add_argument("--allow-missing", action="store_true",
+                        help="report over the objects that have human scores (default: an "
+                        "object without scores is an error)")
 
 
 def main(args) -> int:
     index = run(args.profile, args.dataset, args.out, args.jobs, args.subjects, args.oracle,
-                args.noise, args.seed, args.bootstrap, args.epsilon)
+                args.noise, args.seed, args.bootstrap, args.epsilon,
+                allow_missing=args.allow_missing)
     print(f"report: {index}")
     print((index.parent / "tables" / "srocc.md").read_text(), end="")
     return 0

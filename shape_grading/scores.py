@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import math
+import sys
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -278,9 +279,15 @@ def write_scores(result: Scores, out_dir) -> list[Path]:
 
 def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed=0,
            import_subjects=None, export_subjects=None) -> Scores:
-    """The ``scores`` command as a function; ``out`` defaults to ``{db folder}/human``."""
+    """The ``scores`` command as a function; ``out`` defaults to ``{db folder}/human``.
+
+    ``db`` must exist (a mistyped path is refused, not created) unless ``import_subjects`` fills it.
+    """
     from . import published
 
+    if import_subjects is None and not Path(db).is_file():
+        raise ShapeGradingError(f"{db}: no judgment database here (scores only reads one; "
+                                "--import-subjects DIR creates it)")
     store = JudgmentStore(db)
     if import_subjects is not None:
         published.import_subjects(store, import_subjects)
@@ -319,4 +326,8 @@ def main(args) -> int:
           f"{n['counted']} of {n['complete']} complete sessions counted "
           f"({n['rejected']} rejected by screening, {n['rejected at source']} at source, "
           f"{n['incomplete']} incomplete) -> {out}/human_scores.csv")
+    unscored = result.sidecar["objects_without_scores"]
+    if unscored:
+        print(f"warning: no scores for object(s) {', '.join(unscored)} (no accepted complete "
+              "session); 'report' refuses them unless --allow-missing", file=sys.stderr)
     return 0

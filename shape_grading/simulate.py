@@ -6,7 +6,8 @@ In a pair it picks the mesh with the larger *latent quality + Gaussian noise*:
 
 - ``oracle="levels"``: quality = −level (a milder distortion is better);
 - ``oracle=METRIC``: quality = the metric's goodness from a ``measure`` table (−value for
-  lower-is-better metrics, else value).
+  lower-is-better metrics, else value); by default the table ``measure`` or ``run`` wrote for the
+  dataset (:func:`shape_grading.run.measure_table_for`). An unknown metric name is refused first.
 
 The quality is standardized per object (z-score over its meshes), so ``noise`` is in units of
 the latent spread: each mesh of a pair gets an independent N(0, noise²) draw per comparison.
@@ -45,10 +46,26 @@ def _lower_is_better(metric: str, table_path: Path) -> bool:
                                 f"(not in {meta_path.name} nor the metrics registry: {exc})") from None
 
 
+def check_oracle(oracle: str) -> None:
+    """ShapeGradingError unless ``oracle`` is "levels" or a registered metric (with a
+    "did you mean" hint)."""
+    if oracle == "levels":
+        return
+    import metrics
+
+    try:
+        metrics.get(oracle)
+    except metrics.UnknownMetric as exc:
+        raise ShapeGradingError(f"--oracle: {exc}") from None
+
+
 def latent_quality(dataset: Dataset, oracle: str = "levels", measure=None) -> dict[str, dict[str, float]]:
     """Per object, mesh name → standardized quality (mean 0, population std 1)."""
+    check_oracle(oracle)
     if oracle != "levels":
-        measure = Path(measure) if measure else dataset.root / "measure" / "metrics.csv"
+        from .run import measure_table_for
+
+        measure = Path(measure) if measure else measure_table_for(dataset.root)
         table = read_measure_table(measure)
         table = table[table["metric"] == oracle]
         if table.empty:
@@ -145,7 +162,8 @@ def add_arguments(parser) -> None:
                         "object); 0 = noiseless (default 0.5)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--measure", help="metrics table (CSV or Parquet) for a metric oracle "
-                        "(default: DATASET/measure/metrics.csv)")
+                        "(default: DATASET/measure/metrics.csv, or OUT/measure/metrics.csv "
+                        "for a dataset that 'run' built in OUT/dataset)")
 
 
 def main(args) -> int:

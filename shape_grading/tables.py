@@ -7,7 +7,8 @@ undefined correlation shows as ``n/a``, a metric that could not run as ``unavail
 Provenance note (e.g. "simulated observers (oracle: …)"): the Markdown heading line and the LaTeX
 caption (plus a leading ``%`` comment) carry it; the CSV carries it in a last ``observers``
 column on every row ("human" for real observers), so the file stays a plain machine-readable
-table (``pandas.read_csv`` reads ``n/a`` as NaN).
+table (``pandas.read_csv`` reads ``n/a`` as NaN). A ``scope`` sentence (e.g. which objects the
+average covers) ends the Markdown footer, the LaTeX caption and the HTML note.
 """
 from __future__ import annotations
 
@@ -55,8 +56,12 @@ def _na_line(values: pd.DataFrame, notes: pd.DataFrame) -> str:
             "table; each counts as 0 in the average.")
 
 
+def _footer(values: pd.DataFrame, notes: pd.DataFrame, scope: str | None) -> str:
+    return _na_line(values, notes) + (f" {scope}" if scope else "")
+
+
 def markdown(tidy: pd.DataFrame, criterion: str, note: str | None = None,
-             labels: dict | None = None) -> str:
+             labels: dict | None = None, scope: str | None = None) -> str:
     values, notes = criterion_table(tidy, criterion)
     bold = best_mask(values)
     labels = labels or {}
@@ -69,7 +74,7 @@ def markdown(tidy: pd.DataFrame, criterion: str, note: str | None = None,
             text = _cell(values.at[metric, col], notes.at[metric, col])
             cells.append(f"**{text}**" if bold.at[metric, col] else text)
         lines.append(f"| {labels.get(metric, metric)} | " + " | ".join(cells) + " |")
-    lines += ["", "Best per column in bold. " + _na_line(values, notes), ""]
+    lines += ["", "Best per column in bold. " + _footer(values, notes, scope), ""]
     return "\n".join(lines)
 
 
@@ -79,12 +84,12 @@ def _tex(text: str) -> str:
 
 
 def latex(tidy: pd.DataFrame, criterion: str, note: str | None = None,
-          labels: dict | None = None) -> str:
+          labels: dict | None = None, scope: str | None = None) -> str:
     values, notes = criterion_table(tidy, criterion)
     bold = best_mask(values)
     labels = labels or {}
     caption = TITLES.get(criterion, criterion) + (f" ({note})" if note else "") + \
-        ". Best per column in bold. " + _na_line(values, notes)
+        ". Best per column in bold. " + _footer(values, notes, scope)
     lines = ([f"% {note}"] if note else []) + [
         r"\begin{table}[t]", r"\centering", r"\small",
         r"\begin{tabular}{l" + "r" * len(values.columns) + "}", r"\toprule",
@@ -110,20 +115,22 @@ def csv_text(tidy: pd.DataFrame, criterion: str, note: str | None = None,
 
 
 def write_tables(tidy: pd.DataFrame, out_dir, criteria, note: str | None = None,
-                 labels: dict | None = None) -> dict[str, dict[str, Path]]:
+                 labels: dict | None = None, scope: str | None = None
+                 ) -> dict[str, dict[str, Path]]:
     """``{criterion}.md/.tex/.csv`` in ``out_dir``; returns criterion → format → path."""
     out_dir = Path(out_dir)
     written = {}
     for criterion in criteria:
         paths = {fmt: out_dir / f"{criterion}.{fmt}" for fmt in ("md", "tex", "csv")}
-        write_text(paths["md"], markdown(tidy, criterion, note, labels))
-        write_text(paths["tex"], latex(tidy, criterion, note, labels))
+        write_text(paths["md"], markdown(tidy, criterion, note, labels, scope))
+        write_text(paths["tex"], latex(tidy, criterion, note, labels, scope))
         write_text(paths["csv"], csv_text(tidy, criterion, note, labels))
         written[criterion] = paths
     return written
 
 
-def html(tidy: pd.DataFrame, criterion: str, labels: dict | None = None) -> str:
+def html(tidy: pd.DataFrame, criterion: str, labels: dict | None = None,
+         scope: str | None = None) -> str:
     """An HTML ``<table>`` of one criterion (best per column in bold)."""
     from html import escape
 
@@ -141,5 +148,5 @@ def html(tidy: pd.DataFrame, criterion: str, labels: dict | None = None) -> str:
                                                     else text) + "</td>")
         body.append(f"<tr><th>{escape(labels.get(metric, metric))}</th>{''.join(cells)}</tr>")
     return (f"<table><thead><tr><th>metric</th>{head}</tr></thead><tbody>"
-            + "".join(body) + f"</tbody></table><p class=small>{escape(_na_line(values, notes))}"
+            + "".join(body) + f"</tbody></table><p class=small>{escape(_footer(values, notes, scope))}"
             "</p>")

@@ -213,6 +213,7 @@ def test_scores_command_writes_three_files_deterministically(tmp_path, capsys):
 
 def test_scores_command_errors_are_one_line(tmp_path, capsys):
     db = tmp_path / "empty.sqlite"
+    JudgmentStore(db)
     assert cli.main(["scores", "--db", str(db)]) == 2
     assert "no complete sessions to score" in capsys.readouterr().err
     assert cli.main(["scores", "--db", str(db), "--max-error", "-1"]) == 2
