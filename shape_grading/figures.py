@@ -1,4 +1,5 @@
-"""PNG figures of the report (matplotlib, Agg backend: no display needed).
+"""Figures of the report (matplotlib, Agg backend: no display needed), each written twice:
+``NAME.png`` (100 dpi) and ``NAME.svg`` (vector, for papers; byte-stable: no date, fixed ids).
 
 - ``scatter_object``: every metric's value against the human score on one object, one panel per
   metric, coloured by distortion kind, titled with the SROCC.
@@ -6,15 +7,18 @@
   distortion kind at one level (from the spectrum cache when it has them).
 - ``average_srocc``: average SROCC per metric with its 95 % bootstrap interval.
 - ``weights_figure``: the learned weights at the knots (final fit and leave-one-object-out folds).
+- ``kinds_figure``: the per-kind breakdown (metric × distortion kind) as an annotated heat map.
 """
 from __future__ import annotations
 
 import math
 import textwrap
+from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
+matplotlib.rcParams["svg.hashsalt"] = "shape-grading"  # deterministic element ids
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
@@ -24,9 +28,13 @@ from .fileio import atomic_path  # noqa: E402
 _COLORS = plt.get_cmap("tab10").colors
 
 
-def _save(fig, path) -> None:
+def save(fig, path, dpi: int = 100) -> None:
+    """Write ``fig`` to ``path`` (PNG) and beside it as SVG, atomically; close it."""
+    path = Path(path)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
+        fig.savefig(tmp, format="png", dpi=dpi)
+    with atomic_path(path.with_suffix(".svg")) as tmp:
+        fig.savefig(tmp, format="svg", dpi=dpi, metadata={"Date": None})
     plt.close(fig)
 
 
@@ -73,7 +81,7 @@ def scatter_object(bench, obj: str, path, labels: dict | None = None, note: str 
     fig.suptitle(f"{obj}: metric vs human score" + (f" — {note}" if note else ""), fontsize=10)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.16 / rows + 0.04, top=1 - 0.3 / rows,
                         wspace=0.3, hspace=0.55)
-    _save(fig, path)
+    save(fig, path)
 
 
 def spectra_object(dataset, obj: str, path, level: int = 2, cache_dir=None) -> None:
@@ -111,7 +119,7 @@ def spectra_object(dataset, obj: str, path, level: int = 2, cache_dir=None) -> N
     fig.suptitle(f"{obj}: normalized spectra, reference in grey (zero eigenvalues not shown; "
                  "dotted: last weight knot λ' = 0.05)", fontsize=10)
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.88, wspace=0.3, hspace=0.55)
-    _save(fig, path)
+    save(fig, path)
 
 
 def average_srocc(tidy: pd.DataFrame, path, labels: dict | None = None, note: str = "") -> None:
@@ -131,7 +139,7 @@ def average_srocc(tidy: pd.DataFrame, path, labels: dict | None = None, note: st
     ax.set_title("Agreement with the human scores" + (f"\n{note}" if note else ""), fontsize=9)
     fig.subplots_adjust(left=0.3, right=0.97, bottom=0.9 / fig.get_figheight(),
                         top=1 - 0.6 / fig.get_figheight())
-    _save(fig, path)
+    save(fig, path)
 
 
 def weights_figure(document: dict, path) -> None:
@@ -148,4 +156,26 @@ def weights_figure(document: dict, path) -> None:
                  "dotted: plain SAUCD)", fontsize=8)
     ax.legend(fontsize=7)
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.16, top=0.9)
-    _save(fig, path)
+    save(fig, path)
+
+
+def kinds_figure(kinds: pd.DataFrame, path, labels: dict | None = None, note: str = "",
+                 criterion: str = "srocc") -> None:
+    """Heat map of the per-kind breakdown: rows = metrics, columns = distortion kinds, each cell
+    the within-kind ``criterion`` averaged over objects (annotated; n/a counted as 0)."""
+    labels = labels or {}
+    part = kinds[kinds["criterion"] == criterion]
+    grid = part.pivot(index="metric", columns="kind", values="value").reindex(
+        index=list(dict.fromkeys(part["metric"])))
+    fig, ax = plt.subplots(figsize=(1.1 * grid.shape[1] + 2.4, 0.42 * grid.shape[0] + 1.9))
+    image = ax.imshow(grid.to_numpy(float), cmap="RdBu", vmin=-1, vmax=1, aspect="auto")
+    for (i, j), value in np.ndenumerate(grid.to_numpy(float)):
+        ax.text(j, i, f"{value:.2f}", ha="center", va="center", fontsize=7,
+                color="white" if abs(value) > 0.6 else "black")
+    ax.set_xticks(range(grid.shape[1]), grid.columns, rotation=30, ha="right", fontsize=7)
+    ax.set_yticks(range(grid.shape[0]), [labels.get(m, m) for m in grid.index], fontsize=7)
+    fig.colorbar(image, ax=ax, fraction=0.04, pad=0.02).ax.tick_params(labelsize=7)
+    ax.set_title(f"{criterion.upper()} within each distortion kind, averaged over objects"
+                 + (f"\n{note}" if note else ""), fontsize=8)
+    fig.tight_layout()
+    save(fig, path)

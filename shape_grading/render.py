@@ -2,8 +2,9 @@
 
 No display, OpenGL or GPU: triangles are rasterized in numpy (pixel centres tested against the
 triangle's edge functions, nearest depth wins) with flat, two-sided Lambertian shading from a
-light near the camera. Orthographic camera; every mesh of an object is seen with the
-*reference's* camera and framing, so sizes compare across tiles (a scaled mesh looks scaled).
+light near the camera. Orthographic camera with the mesh's up axis (+Y, see ``UP``) drawn up;
+every mesh of an object is seen with the *reference's* camera and framing, so sizes compare
+across tiles (a scaled mesh looks scaled).
 """
 from __future__ import annotations
 
@@ -13,21 +14,33 @@ BACKGROUND = 1.0
 AMBIENT = 0.1
 _LIGHT = np.array([-0.5, 0.6, 0.7]) / np.linalg.norm([-0.5, 0.6, 0.7])
 _CHUNK = 2_000_000  # candidate pixels rasterized at once
+# Up axis: +Y, the convention of OBJ/PLY scans (the Stanford bunny, the pymeshlab sample meshes,
+# the published Shape Grading release). Every mesh is drawn with +Y up.
+UP = np.array([0.0, 1.0, 0.0])
+_AZIMUTH, _ELEVATION = np.radians(30.0), np.radians(20.0)
 
 
-def view_rotation(vertices: np.ndarray) -> np.ndarray:
-    """Rotation world → camera (camera looks down −z) for an oblique view of a shape.
+def view_rotation(vertices: np.ndarray, up=UP) -> np.ndarray:
+    """Rotation world → camera (camera looks down −z) for an oblique view with ``up`` drawn up.
 
-    From the principal axes e0 (least spread) … e2 (most): the camera sits mostly along e0, so a
-    flat shape is seen from its broad side, tilted toward e1 and e2; e2 runs left to right.
-    Axis signs are fixed (largest component positive), so the view is deterministic.
+    The camera turns about the up axis to face the shape's broad side: h0 is the horizontal
+    direction (⟂ up) of least spread, h1 of most; the camera sits ``_AZIMUTH`` from h0 toward h1
+    and ``_ELEVATION`` above the horizon. h0's sign is fixed (largest component positive), so the
+    view is deterministic.
     """
-    centred = vertices - vertices.mean(axis=0)
-    _, axes = np.linalg.eigh(centred.T @ centred)
-    axes = axes * np.sign(axes[np.abs(axes).argmax(axis=0), range(3)])
-    toward = axes @ np.array([0.8, 0.45, 0.35])
-    toward /= np.linalg.norm(toward)
-    right = axes[:, 2] - (axes[:, 2] @ toward) * toward
+    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    helper = np.eye(3)[np.abs(up).argmin()]
+    a = np.cross(up, helper)
+    a /= np.linalg.norm(a)
+    plane = np.stack([a, np.cross(up, a)], axis=1)  # 3 × 2, orthonormal, ⟂ up
+    flat = (vertices - vertices.mean(axis=0)) @ plane
+    _, axes = np.linalg.eigh(flat.T @ flat)
+    h0, h1 = plane @ axes[:, 0], plane @ axes[:, 1]
+    h0 = h0 * np.sign(h0[np.abs(h0).argmax()])
+    h1 = np.cross(up, h0)
+    toward = np.cos(_ELEVATION) * (np.cos(_AZIMUTH) * h0 + np.sin(_AZIMUTH) * h1) \
+        + np.sin(_ELEVATION) * up
+    right = np.cross(up, toward)
     right /= np.linalg.norm(right)
     return np.stack([right, np.cross(toward, right), toward])
 
@@ -103,15 +116,11 @@ def render(vertices, faces, size: int = 160, camera=None) -> np.ndarray:
 
 
 def contact_sheet(dataset, obj: str, path, size: int = 160) -> None:
-    """PNG of the object's meshes: one row per kind (levels 1..4), the reference first.
+    """PNG + SVG of the object's meshes: one row per kind (levels 1..4), the reference first.
 
     The tiles are composed into one image in numpy; matplotlib only adds the labels.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .fileio import atomic_path
+    from .figures import plt, save
     from .meshio import load_mesh
 
     reference = dataset.reference(obj)
@@ -146,6 +155,4 @@ def contact_sheet(dataset, obj: str, path, size: int = 160) -> None:
         ax.text(gap + col * step + size / 2, -4, label, ha="center", va="bottom", fontsize=8)
     fig.suptitle(f"{obj}: reference and its {len(meshes)} distorted meshes", fontsize=9,
                  y=1 - 0.1 / (height / dpi + top))
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi)
-    plt.close(fig)
+    save(fig, path, dpi)

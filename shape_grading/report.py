@@ -12,7 +12,8 @@ external weights file (trained elsewhere), else the row is reported unavailable.
 
 Outputs in ``OUT``: ``benchmark.csv`` (the tidy table, with an ``observers`` column),
 ``tables/{criterion}.md|.tex|.csv``, ``kinds.csv`` (per-kind breakdown), ``paired_tests.csv``,
-``figures/*.png``, ``report.json`` (counts and settings) and ``index.html``. When any score
+``figures/*.png`` with an ``.svg`` twin of each, ``report.json`` (counts and settings) and
+``index.html`` (every image with alt text, linked to its SVG). When any score
 came from simulated observers every table and the page say so at the top.
 
 Every measured object must have human scores (an unscored object would count as 0 in every
@@ -167,6 +168,8 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
         weights_doc = json.loads((weights_dir / "weights.json").read_text())
     if draw:
         figures.average_srocc(tidy, fig_dir / "average_srocc.png", labels, note or "")
+        if (kinds["criterion"] == "srocc").any():
+            figures.kinds_figure(kinds, fig_dir / "kinds_srocc.png", labels, note or "")
         if weights_doc is not None:
             figures.weights_figure(weights_doc, fig_dir / "weights.png")
     contact_sheets = contact_sheets and draw
@@ -268,7 +271,8 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
                  "<p class=small>Meshes resampled with replacement within each object "
                  f"({summary['bootstrap']['replicates']} replicates, seed "
                  f"{summary['bootstrap']['seed']}).</p>"
-                 + ("<img src='figures/average_srocc.png'>" if draw else ""))
+                 + (_img("average_srocc", "Average SROCC of each metric over the objects, with "
+                         "95 % bootstrap intervals") if draw else ""))
     parts.append("<h2>Paired bootstrap tests (average SROCC)</h2><p class=small>Cell (row a, "
                  "column b): one-sided p-value that a beats b, from the same resamples.</p>")
     if len(paired):
@@ -296,9 +300,13 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
                                               if na_grid.at[m, k] else "") + "</td>"
                 for k in grid.columns) + "</tr>" for m in grid.index)
         parts.append(f"<table><tr><th>metric</th>{head}</tr>{body}</table>")
+        if draw:
+            parts.append(_img("kinds_srocc", "Heat map of the per-kind SROCC: one row per "
+                              "metric, one column per distortion kind, averaged over objects"))
     if weights_doc is not None:
         parts.append("<h2>Learned weights (human-adjusted SAUCD)</h2>"
-                     + ("<img src='figures/weights.png'>" if draw else "")
+                     + (_img("weights", "Learned SAUCD weight at each knot: the fit on all "
+                             "objects and every leave-one-object-out fold") if draw else "")
                      + "<table><tr><th>held-out object</th><th>SROCC weighted</th>"
                      "<th>SROCC plain SAUCD</th></tr>")
         for obj, fold in weights_doc.get("looo", {}).items():
@@ -308,10 +316,14 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
         parts.append("</table>")
     parts.append("<h2>Per object</h2>" if draw else "")
     for obj in _drawn(ds, counts["objects_without_scores"]) if draw else []:
-        parts.append(f"<h3>{escape(obj)}</h3><img src='figures/scatter_{escape(obj)}.png'>"
-                     f"<img src='figures/spectra_{escape(obj)}.png'>")
+        parts.append(f"<h3>{escape(obj)}</h3>"
+                     + _img(f"scatter_{obj}", f"{obj}: each metric's value against the human "
+                            "score, one panel per metric, coloured by distortion kind")
+                     + _img(f"spectra_{obj}", f"{obj}: normalized spectrum of the reference "
+                            "against one mesh of each distortion kind at level 2"))
         if contact_sheets:
-            parts.append(f"<img src='figures/contact_{escape(obj)}.png'>")
+            parts.append(_img(f"contact_{obj}", f"{obj}: the reference and its distorted "
+                              "meshes, one row per distortion kind, levels 1 to 4"))
     if summary["figure_problems"]:
         parts.append("<p class=small>Figures not drawn: "
                      + escape("; ".join(summary["figure_problems"])) + "</p>")
@@ -319,6 +331,12 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
                  f"paired tests: <a href='paired_tests.csv'>paired_tests.csv</a> · "
                  f"<a href='report.json'>report.json</a></p></body></html>\n")
     return "\n".join(parts)
+
+
+def _img(name: str, alt: str) -> str:
+    """``figures/{name}.png`` with alt text, linked to its SVG twin."""
+    name, alt = escape(name, quote=True), escape(alt, quote=True)
+    return f"<a href='figures/{name}.svg'><img src='figures/{name}.png' alt='{alt}'></a>"
 
 
 def _fmt(value) -> str:

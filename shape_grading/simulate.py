@@ -7,7 +7,8 @@ In a pair it picks the mesh with the larger *latent quality + Gaussian noise*:
 - ``oracle="levels"``: quality = −level (a milder distortion is better);
 - ``oracle=METRIC``: quality = the metric's goodness from a ``measure`` table (−value for
   lower-is-better metrics, else value); by default the table ``measure`` or ``run`` wrote for the
-  dataset (:func:`shape_grading.run.measure_table_for`). An unknown metric name is refused first.
+  dataset (:func:`shape_grading.run.measure_table_for`). A name neither in that table nor in the
+  metrics registry is refused first, with a "did you mean" hint.
 
 The quality is standardized per object (z-score over its meshes), so ``noise`` is in units of
 the latent spread: each mesh of a pair gets an independent N(0, noise²) draw per comparison.
@@ -46,10 +47,10 @@ def _lower_is_better(metric: str, table_path: Path) -> bool:
                                 f"(not in {meta_path.name} nor the metrics registry: {exc})") from None
 
 
-def check_oracle(oracle: str) -> None:
-    """ShapeGradingError unless ``oracle`` is "levels" or a registered metric (with a
-    "did you mean" hint)."""
-    if oracle == "levels":
+def check_oracle(oracle: str, table_metrics=()) -> None:
+    """ShapeGradingError unless ``oracle`` is "levels", a metric of the measure table or a
+    registered metric; an unknown name gets the registry's "did you mean" hint."""
+    if oracle == "levels" or oracle in table_metrics:
         return
     import metrics
 
@@ -61,12 +62,14 @@ def check_oracle(oracle: str) -> None:
 
 def latent_quality(dataset: Dataset, oracle: str = "levels", measure=None) -> dict[str, dict[str, float]]:
     """Per object, mesh name → standardized quality (mean 0, population std 1)."""
-    check_oracle(oracle)
     if oracle != "levels":
         from .run import measure_table_for
 
         measure = Path(measure) if measure else measure_table_for(dataset.root)
-        table = read_measure_table(measure)
+        table = read_measure_table(measure) if measure.is_file() else None
+        check_oracle(oracle, () if table is None else set(table["metric"]))
+        if table is None:
+            table = read_measure_table(measure)  # its "no measure table here" error
         table = table[table["metric"] == oracle]
         if table.empty:
             raise ShapeGradingError(f"{measure}: no values of metric {oracle!r}")

@@ -1,0 +1,76 @@
+"""Report figures: drawn with the mesh's up axis, written as PNG and SVG, shown with alt text,
+and the per-kind breakdown as a figure."""
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import trimesh
+
+from shape_grading.render import BACKGROUND, camera_for, render
+from shape_grading.report import report
+from test_report import _simulated_scores, tiny  # noqa: F401 - tiny is a fixture
+
+
+def _pin(up_axis: int) -> trimesh.Trimesh:
+    """A wide, flat base with a tall thin post standing on it; the post points along +axis."""
+    base = trimesh.creation.cylinder(radius=1.0, height=0.2)
+    post = trimesh.creation.cylinder(radius=0.08, height=2.5)
+    post.apply_translation([0, 0, 1.35])
+    pin = trimesh.util.concatenate([base, post])  # built along +z
+    to_axis = trimesh.geometry.align_vectors([0, 0, 1], np.eye(3)[up_axis])
+    pin.apply_transform(to_axis)
+    return pin
+
+
+def _row_widths(image: np.ndarray) -> np.ndarray:
+    drawn = image < BACKGROUND
+    rows = np.flatnonzero(drawn.any(axis=1))
+    return drawn[rows[0]:rows[-1] + 1].sum(axis=1)
+
+
+def test_a_mesh_is_drawn_with_plus_y_up():
+    """The pin's post (+Y) must be at the top of the image and its base at the bottom."""
+    pin = _pin(up_axis=1)
+    widths = _row_widths(render(pin.vertices, pin.faces, 200, camera_for(pin.vertices)))
+    widest = int(widths.argmax())
+    assert widest > 0.75 * len(widths)            # the base is in the bottom quarter
+    assert widths[: len(widths) // 2].max() < 0.2 * widths.max()  # the upper half: the post
+
+
+def test_the_bunny_sample_is_drawn_ears_up():
+    """The pymeshlab bunny (+Y up): its topmost tenth is the two ears, narrow and apart."""
+    import glob
+    import os
+
+    import pymeshlab
+
+    path = glob.glob(os.path.join(os.path.dirname(pymeshlab.__file__), "**", "bunny.obj"),
+                     recursive=True)[0]
+    bunny = trimesh.load(path, force="mesh")
+    image = render(bunny.vertices, bunny.faces, 200, camera_for(bunny.vertices))
+    widths = _row_widths(image)
+    top = widths[: len(widths) // 10].mean()
+    bottom = widths[-len(widths) // 10:].mean()
+    assert top < 0.4 * bottom  # upside down, the wide body and feet would be at the top
+
+
+def test_every_figure_has_an_svg_twin_and_alt_text_and_kinds_get_a_figure(tiny, tmp_path):  # noqa: F811
+    dataset, csv = tiny
+    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=2)
+    index = report(dataset, tmp_path / "report", csv, scores_csv, None, n_boot=20,
+                   progress=False)
+    figures = index.parent / "figures"
+    pngs = sorted(figures.glob("*.png"))
+    assert "kinds_srocc.png" in {p.name for p in pngs}
+    for png in pngs:
+        svg = png.with_suffix(".svg")
+        assert ET.parse(svg).getroot().tag.endswith("svg"), svg
+    page = index.read_text()
+    images = re.findall(r"<img [^>]*>", page)
+    assert len(images) == len(pngs)
+    for tag in images:
+        alt = re.search(r"alt='([^']*)'", tag)
+        assert alt and len(alt.group(1)) > 20, tag
+    assert "<a href='figures/kinds_srocc.svg'><img src='figures/kinds_srocc.png'" in page
