@@ -148,5 +148,5 @@ def html(tidy: pd.DataFrame, criterion: str, labels: dict | None = None,
                                                     else text) + "</td>")
         body.append(f"<tr><th>{escape(labels.get(metric, metric))}</th>{''.join(cells)}</tr>")
     return (f"<table><thead><tr><th>metric</th>{head}</tr></thead><tbody>"
-            + "".join(body) + f"</tbody></table><p class=small>{escape(_footer(values, notes, scope))}"
-            "</p>")
+            + "".join(body) + "</tbody></table><p class=small>"
+            + escape(_footer(values, notes, scope)) + "</p>")

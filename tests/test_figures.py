@@ -56,7 +56,8 @@ def test_the_bunny_sample_is_drawn_ears_up():
     assert top < 0.4 * bottom  # upside down, the wide body and feet would be at the top
 
 
-def test_every_figure_has_an_svg_twin_and_alt_text_and_kinds_get_a_figure(tiny, tmp_path):  # noqa: F811
+def test_every_figure_has_an_svg_twin_and_alt_text_and_kinds_get_a_figure(  # noqa: F811
+        tiny, tmp_path):
     dataset, csv = tiny
     scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=2)
     index = report(dataset, tmp_path / "report", csv, scores_csv, None, n_boot=20,
