@@ -45,12 +45,20 @@ def difference_on_grid(test: Spectrum, reference: Spectrum) -> tuple[np.ndarray,
     """
     lam_t, amp_t = normalized_spectrum(test)
     lam_r, amp_r = normalized_spectrum(reference)
-    merged = np.concatenate([lam_t, lam_r])
-    occurrence = np.concatenate([_occurrence(lam_t), _occurrence(lam_r)])
-    source = np.repeat([0, 1], [len(lam_t), len(lam_r)])
-    order = np.lexsort((source, occurrence, merged))
-    grid, occurrence = merged[order], occurrence[order]
+    order, occurrence = merged_order(lam_t, lam_r)
+    grid = np.concatenate([lam_t, lam_r])[order]
     return grid, _values_at(grid, occurrence, lam_t, amp_t) - _values_at(grid, occurrence, lam_r, amp_r)
+
+
+def merged_order(lam_test: np.ndarray, lam_reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sorting permutation of concatenate([λ'_test, λ'_ref]) into the merged grid, and each grid
+    point's occurrence among equal λ' of its own spectrum. Equal values sort by occurrence, then
+    test before reference."""
+    merged = np.concatenate([lam_test, lam_reference])
+    occurrence = np.concatenate([_occurrence(lam_test), _occurrence(lam_reference)])
+    source = np.repeat([0, 1], [len(lam_test), len(lam_reference)])
+    order = np.lexsort((source, occurrence, merged))
+    return order, occurrence[order]
 
 
 def _occurrence(eigenvalues: np.ndarray) -> np.ndarray:
@@ -63,11 +71,23 @@ def _values_at(grid: np.ndarray, occurrence: np.ndarray, eigenvalues: np.ndarray
     """The spectrum's polyline at the grid points: linear interpolation, 0 outside its range;
     where a grid point equals some of its λ', the equal point of the same occurrence (clipped)."""
     values = np.interp(grid, eigenvalues, amplitudes, left=0.0, right=0.0)
+    index, tied = grid_brackets(grid, occurrence, eigenvalues)
+    values[tied] = amplitudes[index[tied]]
+    return values
+
+
+def grid_brackets(grid: np.ndarray, occurrence: np.ndarray,
+                  eigenvalues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where a spectrum's polyline is read at each grid point: (index, tied).
+
+    ``tied``: the grid point equals some of its λ'; ``index`` is the equal point of the same
+    occurrence (clipped to the last equal one). Otherwise the grid point lies strictly between
+    points ``index`` and ``index + 1`` (index −1: before the first point, len − 1: after the last;
+    the value is 0 there)."""
     first = np.searchsorted(eigenvalues, grid, side="left")
     count = np.searchsorted(eigenvalues, grid, side="right") - first
     tied = count > 0
-    values[tied] = amplitudes[first[tied] + np.minimum(occurrence[tied], count[tied] - 1)]
-    return values
+    return np.where(tied, first + np.minimum(occurrence, count - 1), first - 1), tied
 
 
 def segment_areas(grid: np.ndarray, difference: np.ndarray) -> np.ndarray:
