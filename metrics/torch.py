@@ -23,6 +23,7 @@ from .spectrum import check_size, compute_spectrum, eigenspace_clusters
 from .weights import KNOTS, N_KNOTS, validate_weights
 
 REDUCTIONS = ("mean", "sum", "none")
+_DISTANCES_PER_CHUNK = 1 << 22       # chamfer_distance's nearest-neighbour search, per cdist call
 
 
 def topology_eigenbasis(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
@@ -234,12 +235,13 @@ def surface_samples(vertices: torch.Tensor, faces, count: int, generator: torch.
     return torch.einsum("...kcx,kc->...kx", corners[..., chosen.to(vertices.device), :, :], bary)
 
 
-def chamfer_distance(points: torch.Tensor, reference_points: torch.Tensor, chunk: int = 4096) -> torch.Tensor:
+def chamfer_distance(points: torch.Tensor, reference_points: torch.Tensor, chunk: int | None = None) -> torch.Tensor:
     """mean squared nearest-neighbour distance points→reference plus reference→points (SPEC §5's
     ``chamfer`` before the division by D²), per batch row: (B, P, 3), (B or 1, Q, 3) → (B,).
 
-    Nearest neighbours are found without gradient in chunks (memory O(chunk·Q)); the squared
-    distances to them are then differentiable (the gradient of the min almost everywhere)."""
+    Nearest neighbours are found without gradient in chunks of ``chunk`` points
+    (default: about 4M distances at a time); the squared distances to them are then
+    differentiable (the gradient of the min almost everywhere)."""
     if points.dim() == 2:
         return chamfer_distance(points[None], reference_points[None] if reference_points.dim() == 2
                                 else reference_points, chunk)[0]
@@ -248,11 +250,16 @@ def chamfer_distance(points: torch.Tensor, reference_points: torch.Tensor, chunk
             + _nearest_squared(reference_points, points, chunk).mean(dim=1))
 
 
-def _nearest_squared(source: torch.Tensor, target: torch.Tensor, chunk: int) -> torch.Tensor:
-    """|s − nearest t|² for every source point (B, P)."""
+def _nearest_squared(source: torch.Tensor, target: torch.Tensor, chunk: int | None) -> torch.Tensor:
+    """|s − nearest t|² for every source point (B, P). The search ranks |t|² − 2 s·t (one batched
+    GEMM per chunk, coordinates centred on the target's mean to limit cancellation)."""
+    chunk = chunk or max(1, _DISTANCES_PER_CHUNK // (len(target) * target.shape[1]))
     with torch.no_grad():
-        nearest = torch.cat([torch.cdist(source[:, i:i + chunk], target).argmin(dim=2)
-                             for i in range(0, source.shape[1], chunk)], dim=1)
+        centre = target.mean(dim=1, keepdim=True)
+        s, t = source - centre, target - centre
+        t_norms = t.square().sum(dim=2)[:, None, :]
+        nearest = torch.cat([torch.baddbmm(t_norms, s[:, i:i + chunk], t.transpose(1, 2), alpha=-2)
+                             .min(dim=2).indices for i in range(0, s.shape[1], chunk)], dim=1)
     matched = target.gather(1, nearest[..., None].expand(-1, -1, 3))
     return (source - matched).square().sum(dim=2)
 
