@@ -14,7 +14,7 @@ are scored with the project's metrics: SAUCD-topology (metrics.saucd) and chamfe
 30,000 samples per mesh, units of D²) against the clean mesh.
 
 Usage: python examples/fit_with_saucd.py [--mesh bunny.obj] [--faces 2000] [--noise 0.5]
-       [--steps 300] [--lr 2e-4] [--chamfer-weight 100] [--samples 5000] [--seed 0]
+       [--steps 300] [--lr 5e-5] [--chamfer-weight 100] [--samples 5000] [--seed 0]
 """
 from __future__ import annotations
 
@@ -102,7 +102,7 @@ def parse(argv=None) -> argparse.Namespace:
     parser.add_argument("--faces", type=int, default=2000, help="decimation target")
     parser.add_argument("--noise", type=float, default=0.5, help="σ of the white noise, %% of A")
     parser.add_argument("--steps", type=int, default=300)
-    parser.add_argument("--lr", type=float, default=2e-4, help="Adam learning rate, fraction of A")
+    parser.add_argument("--lr", type=float, default=5e-5, help="Adam learning rate, fraction of A")
     parser.add_argument("--chamfer-weight", type=float, default=100.0,
                         help="weight of the Chamfer term (D²) next to SAUCD")
     parser.add_argument("--samples", type=int, default=5000, help="surface samples of the clean mesh")
