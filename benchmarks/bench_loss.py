@@ -88,7 +88,7 @@ def main(argv=None) -> None:
         for device in devices:
             r = measure(n, device, args)
             print(f"| {r['n']} | {device} | {r['setup']:.1f} | {1e3 * r['saucd']:.1f} | "
-                  f"{1e3 * r['chamfer']:.1f} | {r['saucd'] / r['chamfer']:.2f} |", flush=True)
+                  f"{1e3 * r['chamfer']:.1f} | {r['saucd'] / r['chamfer']:.3g} |", flush=True)
 
 
 if __name__ == "__main__":

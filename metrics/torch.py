@@ -97,6 +97,8 @@ class SAUCDLoss(nn.Module):
             self.reference_amplitudes = torch.tensor(np.asarray(amp, dtype=np.float64))
 
     def forward(self, vertices: torch.Tensor, reference_vertices: torch.Tensor | None = None) -> torch.Tensor:
+        if not isinstance(vertices, torch.Tensor):
+            raise ValueError(f"vertices must be a torch.Tensor, got {type(vertices).__name__}")
         unbatched = vertices.dim() == 2
         vertices = vertices[None] if unbatched else vertices
         self._check_vertices(vertices, "vertices")
@@ -106,7 +108,7 @@ class SAUCDLoss(nn.Module):
             if self.own_connectivity:
                 raise ValueError("this loss stores a reference with its own connectivity (reference_faces); "
                                  "forward takes no reference_vertices")
-            reference = reference_vertices.to(vertices)
+            reference = torch.as_tensor(reference_vertices).to(vertices)
             reference = reference[None] if reference.dim() == 2 else reference
             self._check_vertices(reference, "reference_vertices")
             if len(reference) not in (1, len(vertices)):
@@ -125,8 +127,8 @@ class SAUCDLoss(nn.Module):
         return scores if self.reduction == "none" else getattr(scores, self.reduction)()
 
     def _check_vertices(self, vertices: torch.Tensor, name: str) -> None:
-        if vertices.dim() != 3 or vertices.shape[-1] != 3:
-            raise ValueError(f"{name} must have shape (B, N, 3) or (N, 3), got {tuple(vertices.shape)}")
+        if vertices.dim() != 3 or vertices.shape[-1] != 3 or len(vertices) == 0:
+            raise ValueError(f"{name} must have shape (B, N, 3) with B ≥ 1 or (N, 3), got {tuple(vertices.shape)}")
         if vertices.shape[1] != self.n_vertices:
             raise ValueError(f"{name} have {vertices.shape[1]} vertices but the faces index "
                              f"{self.n_vertices} (vertices 0..{self.n_vertices - 1})")

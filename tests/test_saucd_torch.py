@@ -187,6 +187,8 @@ def test_bad_input_is_refused():
         (lambda: loss(v[:, :2]), r"shape \(B, N, 3\)"),
         (lambda: loss(v[None, None]), r"shape \(B, N, 3\)"),
         (lambda: loss(v.long()), "floating-point"),
+        (lambda: loss(v[None][:0]), "B ≥ 1"),
+        (lambda: loss(mesh.vertices), "torch.Tensor"),
         (lambda: loss(v[None].expand(3, -1, -1), v[None].expand(2, -1, -1)), "reference batch 2"),
         (lambda: SAUCDLoss(mesh.faces)(v), "no reference"),
         (lambda: SAUCDLoss(mesh.faces, operator="cotan"), "only 'topology'"),
