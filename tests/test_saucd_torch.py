@@ -1,6 +1,9 @@
 """metrics.torch: SAUCDLoss against metrics.saucd (topology), gradients, batching, torch twins."""
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import torch
@@ -204,3 +207,8 @@ def test_bad_input_is_refused():
     ]:
         with pytest.raises(ValueError, match=message):
             call()
+
+
+def test_metrics_package_does_not_import_torch():
+    code = "import sys, metrics; metrics.get('saucd_topo'); assert 'torch' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
