@@ -74,13 +74,16 @@ class SAUCDLoss(nn.Module):
         clusters = eigenspace_clusters(eigenvalues)
         self.n_vertices = n
         self.kept = n - n // PRUNE_PER_VERTICES                  # SPEC §4.5 pruning
-        self.register_buffer("eigenvalues", torch.from_numpy(eigenvalues))
-        self.register_buffer("eigenvectors", torch.from_numpy(eigenvectors))
-        self.register_buffer("clusters", torch.from_numpy(clusters))
-        self.register_buffer("cluster_sizes", torch.from_numpy(np.bincount(clusters).astype(np.float64)))
-        self.register_buffer("weights", None if weights is None else torch.from_numpy(validate_weights(weights)))
-        self.register_buffer("reference_eigenvalues", None)      # pruned λ of the stored reference
-        self.register_buffer("reference_amplitudes", None)       # pruned F of the stored reference
+        # Buffers follow .to(); none is persistent: all are derived from the constructor's
+        # arguments, and a model that holds this loss should not save an N×N basis.
+        buffers = {"eigenvalues": torch.from_numpy(eigenvalues), "eigenvectors": torch.from_numpy(eigenvectors),
+                   "clusters": torch.from_numpy(clusters),
+                   "cluster_sizes": torch.from_numpy(np.bincount(clusters).astype(np.float64)),
+                   "weights": None if weights is None else torch.from_numpy(validate_weights(weights)),
+                   "reference_eigenvalues": None,                # pruned λ of the stored reference
+                   "reference_amplitudes": None}                 # pruned F of the stored reference
+        for name, value in buffers.items():
+            self.register_buffer(name, value, persistent=False)
         self.own_connectivity = reference_faces is not None
         if self.own_connectivity:
             if reference_vertices is None:

@@ -134,6 +134,8 @@ def test_float32_and_module_dtype():
     value.backward()
     assert value.dtype == torch.float32 and vertices.grad.dtype == torch.float32
     assert abs(value.item() - exact) < 1e-4 * exact
+    assert single.reference_amplitudes.dtype == torch.float32 and single.eigenvectors.dtype == torch.float32
+    assert single.state_dict() == {}                      # derived buffers: nothing to save
 
 
 def test_segment_areas_twin():
