@@ -120,6 +120,7 @@ def test_batched_equals_looped():
                              looped.sum(), rtol=1e-12)
         pairs = torch.stack([stored(v, r) for v, r in zip(batch, references)])
         assert torch.allclose(stored(batch, references), pairs, rtol=1e-12, atol=0)
+        assert torch.allclose(stored(batch, torch.tensor(mesh.vertices)), looped, rtol=1e-12, atol=0)
 
 
 def test_float32_and_module_dtype():
