@@ -14,7 +14,7 @@ are scored with the project's metrics: SAUCD-topology (metrics.saucd) and chamfe
 30,000 samples per mesh, units of D²) against the clean mesh.
 
 Usage: python examples/fit_with_saucd.py [--mesh bunny.obj] [--faces 2000] [--noise 0.5]
-       [--steps 300] [--lr 5e-5] [--chamfer-weight 100] [--samples 5000] [--seed 0]
+       [--steps 300] [--lr 5e-5] [--chamfer-weight 100] [--samples 3000] [--seed 0]
 """
 from __future__ import annotations
 
@@ -105,7 +105,7 @@ def parse(argv=None) -> argparse.Namespace:
     parser.add_argument("--lr", type=float, default=5e-5, help="Adam learning rate, fraction of A")
     parser.add_argument("--chamfer-weight", type=float, default=100.0,
                         help="weight of the Chamfer term (D²) next to SAUCD")
-    parser.add_argument("--samples", type=int, default=5000, help="surface samples of the clean mesh")
+    parser.add_argument("--samples", type=int, default=3000, help="surface samples of the clean mesh")
     parser.add_argument("--seed", type=int, default=0)
     return parser.parse_args(argv)
 
