@@ -16,6 +16,8 @@ from typing import Any, Mapping, NamedTuple
 import numpy as np
 import trimesh
 
+from meshinput import as_mesh
+
 from .common import mesh_scale
 from .noise import impulse, white_noise
 from .outliers import outlying_spheres
@@ -75,13 +77,16 @@ __all__ = ["KINDS", "LEVELS", "PARAMETERS", "Param", "apply", "mesh_scale"]
 
 
 def apply(
-    mesh: trimesh.Trimesh,
+    mesh,
     kind: str,
     level: int,
     seed: Any,
     params: Mapping[str, float] | None = None,
 ) -> trimesh.Trimesh:
     """Return the ``kind`` distortion of ``mesh`` at ``level`` with the level's ``params``.
+
+    ``mesh`` is a path, a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair, read and validated
+    by :func:`meshinput.as_mesh` (vertices merged by position, bad input raises ``MeshError``).
 
     ``seed`` is anything ``numpy.random.default_rng`` accepts (int, sequence of ints,
     ``SeedSequence``). ``params`` is required (``None`` raises ``ValueError``): it is the
@@ -102,6 +107,7 @@ def apply(
             f"{kind} level {level}: expected parameters {sorted(expected)}, got {sorted(params)}"
         )
     p = {name: expected[name].type(params[name]) for name in expected}
+    mesh = as_mesh(mesh)
     rng = np.random.default_rng(seed)
     if kind == "impulse":
         return impulse(mesh, p["r"], p["sigma"], rng)

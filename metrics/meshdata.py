@@ -1,34 +1,31 @@
 """Plain mesh data shared by the metrics: canonical arrays and a content digest.
 
-A mesh is a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair of array-likes.
+A mesh is a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair of array-likes (see
+:mod:`meshinput`, the project's one mesh input).
 """
 from __future__ import annotations
 
 import hashlib
 
 import numpy as np
+import trimesh
+
+from meshinput import as_mesh, check_arrays
 
 
 def mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
     """Return (vertices float64 C-order (N, 3), faces int64 C-order (M, 3)) of a mesh.
 
-    ``mesh`` is a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair of array-likes.
+    ``mesh`` is a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair, taken as given after
+    :func:`meshinput.check_arrays`; anything else (a path, a scene, ...) goes through
+    :func:`meshinput.as_mesh`. The registry metrics pass every input through ``as_mesh`` first.
     """
-    if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
-        vertices, faces = mesh.vertices, mesh.faces
-    else:
-        vertices, faces = mesh
-    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise ValueError(f"vertices must have shape (N, 3), got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise ValueError(f"faces must have shape (M, 3), got {faces.shape}")
-    if not np.isfinite(vertices).all():
-        raise ValueError("vertices contain non-finite coordinates")
-    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
-        raise ValueError(f"face index out of range for {len(vertices)} vertices")
-    return vertices, faces
+    if isinstance(mesh, trimesh.Trimesh):
+        return check_arrays(mesh.vertices, mesh.faces)
+    if isinstance(mesh, (tuple, list)) and len(mesh) == 2:
+        return check_arrays(*mesh)
+    found = as_mesh(mesh)
+    return check_arrays(found.vertices, found.faces)
 
 
 def mesh_digest(mesh) -> bytes:

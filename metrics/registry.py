@@ -1,8 +1,10 @@
 """The metric registry: ``METRICS`` (name → :class:`Metric`) and :func:`get`.
 
-Every metric is called as ``metric(test_mesh, reference_mesh, **options) -> float``; options are
+Every metric is called as ``metric(test_mesh, reference_mesh, **options) -> float``. Each mesh is
+a path, a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair, read and validated by
+:func:`meshinput.as_mesh` (so every form of one mesh gives the same value). Options are
 keyword arguments with the SPEC defaults (``samples=30000``, ``seed=0``, ``tau=0.01``,
-``resolution=128``, ``weights=None``, ``cache_dir=None``). A metric rejects options it does not
+``resolution=128``, ``weights=None``, ``cache_dir=None``, ``max_vertices=None``). A metric rejects options it does not
 take; :meth:`Metric.accepted` picks a metric's own options out of a shared dict.
 """
 from __future__ import annotations
@@ -12,6 +14,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+
+from meshinput import as_mesh
 
 from . import distance, volume
 
@@ -37,7 +41,8 @@ class Metric:
         if unknown:
             raise TypeError(f"metric {self.name!r} takes no option(s) {unknown}; "
                             f"its options are {list(self.options)}")
-        return float(self.function(test_mesh, reference_mesh, **options))
+        return float(self.function(as_mesh(test_mesh, "test mesh"),
+                                   as_mesh(reference_mesh, "reference mesh"), **options))
 
     def accepted(self, options: dict) -> dict:
         """The entries of ``options`` this metric takes."""
@@ -63,15 +68,15 @@ def _saucd_weights(weights):
 
 def _saucd(operator: str, weighted: bool):
     def metric(test_mesh, reference_mesh, cache_dir=None, test_spectrum=None,
-               reference_spectrum=None, weights=None):
+               reference_spectrum=None, weights=None, max_vertices=None):
         from . import SpectrumCache, saucd_from_spectra, spectrum
 
         def spec(mesh, given):
             if given is not None:
                 return given
             if cache_dir is not None:
-                return SpectrumCache(cache_dir).get_or_compute(mesh, operator)
-            return spectrum(mesh, operator=operator)
+                return SpectrumCache(cache_dir).get_or_compute(mesh, operator, max_vertices)
+            return spectrum(mesh, operator=operator, max_vertices=max_vertices)
 
         w = _saucd_weights(weights) if weighted else None
         return saucd_from_spectra(spec(test_mesh, test_spectrum),
@@ -81,7 +86,7 @@ def _saucd(operator: str, weighted: bool):
 
 
 _DISTANCE = ("samples", "seed")
-_SAUCD = ("cache_dir", "test_spectrum", "reference_spectrum")
+_SAUCD = ("cache_dir", "test_spectrum", "reference_spectrum", "max_vertices")
 _SAMPLING = "30k area-weighted seeded samples per mesh, D = reference bbox diagonal"
 
 METRICS: dict[str, Metric] = {m.name: m for m in [

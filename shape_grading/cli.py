@@ -36,6 +36,13 @@ def _top_parser() -> argparse.ArgumentParser:
     )
 
 
+def _user_error(exc: Exception) -> bool:
+    """A ShapeGradingError, or a bad mesh (``meshinput.MeshError``; that package is looked up only
+    once a command has imported it, so light commands do not load the mesh libraries)."""
+    mesh_error = getattr(sys.modules.get("meshinput"), "MeshError", ())
+    return isinstance(exc, (ShapeGradingError, mesh_error))
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or argv[0] not in COMMANDS:
@@ -50,7 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv[1:])
     try:
         return int(module.main(args) or 0)
-    except ShapeGradingError as exc:
+    except Exception as exc:
+        if not _user_error(exc):
+            raise
         print(f"shape-grading {name}: error: {exc}", file=sys.stderr)
         return 2
 

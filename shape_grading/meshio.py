@@ -1,66 +1,51 @@
-"""Mesh loading, validation and saving (SPEC §1).
+"""Mesh loading and validation (SPEC §1) from :mod:`meshinput`, and binary PLY saving.
 
-Meshes are plain ``trimesh.Trimesh`` objects with float64 vertices and int64 triangle faces.
+:mod:`meshinput` is the one implementation; this module re-exports it with its errors raised as
+:class:`MeshError`, which is both a ``meshinput.MeshError`` and a ``ShapeGradingError`` (the
+CLI prints it as one line and exits with status 2).
 """
 from __future__ import annotations
 
+import contextlib
 import os
-from pathlib import Path
 
 import numpy as np
 import trimesh
+
+import meshinput
 
 from .errors import ShapeGradingError
 from .fileio import atomic_path
 
 
-class MeshError(ShapeGradingError, ValueError):
-    """A mesh file that cannot be used; the message names the file and the reason."""
+class MeshError(ShapeGradingError, meshinput.MeshError):
+    """A mesh that cannot be used; the message names the file and the reason."""
+
+
+@contextlib.contextmanager
+def _project_errors():
+    try:
+        yield
+    except meshinput.MeshError as exc:
+        raise MeshError(str(exc)) from None
 
 
 def validate(vertices, faces, source: str = "<mesh>") -> trimesh.Trimesh:
-    """Check raw arrays and return a ``Trimesh`` (bit-identical vertices merged, unused dropped)."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise MeshError(f"{source}: vertices must be an (N, 3) array, got shape {v.shape}")
-    if f.size == 0:
-        raise MeshError(f"{source}: mesh has no faces")
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise MeshError(f"{source}: faces must be an (M, 3) array of triangles, got shape {f.shape}")
-    if not np.all(np.isfinite(v)):
-        bad = int(np.count_nonzero(~np.isfinite(v).all(axis=1)))
-        raise MeshError(f"{source}: {bad} vertices have non-finite coordinates (NaN or inf)")
-    f = f.astype(np.int64)
-    if f.min() < 0 or f.max() >= len(v):
-        raise MeshError(
-            f"{source}: face index out of range (indices {f.min()}..{f.max()}, {len(v)} vertices)"
-        )
-    # merge bit-identical positions, then drop unreferenced vertices
-    _, first, inverse = np.unique(v, axis=0, return_index=True, return_inverse=True)
-    order = np.argsort(first)  # keep first-occurrence order for determinism
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    v = v[np.sort(first)]
-    f = rank[inverse.reshape(-1)][f]
-    used = np.zeros(len(v), dtype=bool)
-    used[f.ravel()] = True
-    remap = np.cumsum(used) - 1
-    return trimesh.Trimesh(vertices=v[used], faces=remap[f], process=False)
+    """:func:`meshinput.validate`: a checked ``Trimesh``, bit-identical vertices merged."""
+    with _project_errors():
+        return meshinput.validate(vertices, faces, source)
 
 
 def load_mesh(path: str | os.PathLike) -> trimesh.Trimesh:
-    """Load any format trimesh reads; scenes are concatenated, polygons triangulated."""
-    path = Path(path)
-    if not path.is_file():
-        raise MeshError(f"{path}: file not found")
-    try:
-        loaded = trimesh.load(path, force="mesh", process=False, skip_materials=True)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise MeshError(f"{path}: cannot read mesh ({type(exc).__name__}: {exc})") from None
-    if not isinstance(loaded, trimesh.Trimesh):
-        raise MeshError(f"{path}: file holds no triangle mesh")
-    return validate(loaded.vertices, loaded.faces, source=str(path))
+    """:func:`meshinput.load_mesh`: any format trimesh reads, validated."""
+    with _project_errors():
+        return meshinput.load_mesh(path)
+
+
+def as_mesh(mesh, source: str | None = None) -> trimesh.Trimesh:
+    """:func:`meshinput.as_mesh`: a path, a ``Trimesh`` or a ``(vertices, faces)`` pair."""
+    with _project_errors():
+        return meshinput.as_mesh(mesh, source)
 
 
 def save_ply(mesh: trimesh.Trimesh, path: str | os.PathLike) -> None:
@@ -80,4 +65,3 @@ def save_ply(mesh: trimesh.Trimesh, path: str | os.PathLike) -> None:
             fh.write(header)
             fh.write(v.tobytes())
             fh.write(rows.tobytes())
-
