@@ -55,3 +55,25 @@ def decimate(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
     result = new_mesh(v, f)
     result.remove_unreferenced_vertices()
     return new_mesh(result.vertices, result.faces)
+
+
+def decimate_vertices(mesh: trimesh.Trimesh, vertices: int) -> trimesh.Trimesh:
+    """:func:`decimate` to at most ``vertices`` vertices.
+
+    The first face target is 2·``vertices`` (a closed surface has about half as many vertices as
+    faces); while the result has too many vertices the target drops by twice the excess. A mesh
+    already at or below ``vertices`` comes back as an unchanged copy with ``metadata["noop"]``.
+    """
+    if vertices < 4:
+        raise ValueError(f"cannot decimate to {vertices} vertices (at least 4)")
+    if len(mesh.vertices) <= vertices:
+        copy = new_mesh(mesh.vertices, mesh.faces)
+        copy.metadata["noop"] = True
+        return copy
+    faces = 2 * vertices
+    while True:
+        result = decimate(mesh, faces)
+        excess = len(result.vertices) - vertices
+        if excess <= 0 or faces <= 4:
+            return result
+        faces = max(4, faces - 2 * excess)

@@ -75,7 +75,7 @@ def _saucd(operator: str, weighted: bool):
             if given is not None:
                 return given
             if cache_dir is not None:
-                return SpectrumCache(cache_dir).get_or_compute(mesh, operator, max_vertices)
+                return SpectrumCache(cache_dir).get_or_compute(mesh, operator, max_vertices=max_vertices)
             return spectrum(mesh, operator=operator, max_vertices=max_vertices)
 
         w = _saucd_weights(weights) if weighted else None

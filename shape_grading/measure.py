@@ -87,6 +87,24 @@ class MeshTask:
     cache_dir: Path
     reference_spectra: dict = field(default_factory=dict)  # operator -> Spectrum or error str
 
+    def operators(self) -> set[str]:
+        """The spectrum operators of the reference this task needs."""
+        ops = {SAUCD_OPERATORS[n] for n in self.metrics if n in SAUCD_OPERATORS}
+        return ops | {"cotan"} if self.knots else ops
+
+    def reference_call(self, operators: list[str]) -> tuple:
+        """(function, *arguments) of the worker task computing the reference's spectra."""
+        return reference_spectra, self.reference_path, operators, self.cache_dir
+
+    def run(self) -> tuple[list[dict], list[float] | None]:
+        return measure_mesh(self)
+
+    def failed(self, text: str) -> tuple[list[dict], None]:
+        """The result of a task whose worker died: every cell an error."""
+        rec = self.record
+        return [{"object": rec.object, "kind": rec.kind, "level": rec.level, "metric": n,
+                 "value": np.nan, "seconds": 0.0, "error": text} for n in self.metrics], None
+
 
 def _error_text(exc: BaseException) -> str:
     import metrics
@@ -96,21 +114,24 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
-def reference_spectra(path: Path, operators: list[str], cache_dir: Path) -> dict:
-    """Worker task: the reference's spectrum for each operator (an error string where it failed)."""
+def reference_spectra(path: Path, operators: list[str], cache_dir: Path, prepare=None,
+                      max_vertices: int | None = None) -> dict:
+    """Worker task: the reference's spectrum for each operator (an error string where it failed),
+    of ``prepare(mesh)`` when given (a picklable mesh → mesh function)."""
     import metrics
 
     from .meshio import load_mesh
 
     try:
         mesh = load_mesh(path)
+        mesh = prepare(mesh) if prepare is not None else mesh
     except Exception as exc:
         return {op: f"reference {path.name}: {_error_text(exc)}" for op in operators}
     cache = metrics.SpectrumCache(cache_dir)
     out = {}
     for op in operators:
         try:
-            out[op] = cache.get_or_compute(mesh, op)
+            out[op] = cache.get_or_compute(mesh, op, max_vertices=max_vertices)
         except Exception as exc:
             out[op] = f"reference {op} spectrum: {_error_text(exc)}"
     return out
@@ -181,7 +202,8 @@ def _read_table(path: Path, columns: list[str]) -> pd.DataFrame:
 def _frame(rows: list[dict], columns: list[str], sort: list[str]) -> pd.DataFrame:
     table = pd.DataFrame(rows, columns=columns)
     types = {"object": str, "kind": str, "level": "int64", "metric": str, "value": "float64",
-             "seconds": "float64", "error": str, "k": "int64"}
+             "seconds": "float64", "error": str, "k": "int64", "name": str, "test": str,
+             "reference": str, "diagnostics": str}
     table = table.astype({c: types[c] for c in columns})
     return table.sort_values(sort, kind="mergesort").reset_index(drop=True)
 
@@ -235,15 +257,21 @@ def _options(names, samples, seed, saucd_weights, ssfid_weights) -> tuple[dict, 
     return options, settings
 
 
+def kept_cells(csv: Path, info_path: Path, settings: dict, columns: list[str],
+               key: list[str]) -> dict:
+    """Cells (tuple of the ``key`` columns → row) of an earlier run's table without error, of
+    metrics whose settings (as recorded in ``info_path``) equal ``settings[metric]``."""
+    previous = json.loads(info_path.read_text()) if info_path.is_file() else {}
+    same = [n for n in settings if previous.get("settings", {}).get(n) == settings[n]]
+    old = _read_table(csv.with_suffix(".parquet"), columns)
+    old = old[old["metric"].isin(same) & (old["error"] == "")]
+    return {tuple(row[k] for k in key): row for row in old.to_dict("records")}
+
+
 def _finished(csv: Path, info_path: Path, settings: dict) -> tuple[dict, dict]:
     """Cells (key → row) of an earlier run without error and with the same settings, and its
     complete knot-mass sets (key → 20 values)."""
-    previous = json.loads(info_path.read_text()) if info_path.is_file() else {}
-    same = [n for n in settings if previous.get("settings", {}).get(n) == settings[n]]
-    old = _read_table(csv.with_suffix(".parquet"), COLUMNS)
-    old = old[old["metric"].isin(same) & (old["error"] == "")]
-    cells = {(r.object, r.kind, int(r.level), r.metric): r._asdict()
-             for r in old.itertuples(index=False)}
+    cells = kept_cells(csv, info_path, settings, COLUMNS, ["object", "kind", "level", "metric"])
     knots = {}
     old_knots = _read_table(csv.parent.joinpath("knot_masses.parquet"), KNOT_COLUMNS)
     for (obj, kind, level), group in old_knots.groupby(["object", "kind", "level"]):
@@ -252,51 +280,51 @@ def _finished(csv: Path, info_path: Path, settings: dict) -> tuple[dict, dict]:
     return cells, knots
 
 
-def _run(tasks, pool, limit: int, cache_dir: Path, on_result) -> None:
-    """Reference spectra first (one task per object that needs them), then its mesh tasks with
-    the spectra attached; at most ``limit`` mesh tasks in flight. ``on_result(task, rows, knots)``
-    is called in the caller's process as each mesh finishes."""
-    operators: dict = {}  # object -> spectrum operators its tasks need
+def run_tasks(tasks, pool, limit: int, on_result) -> None:
+    """Reference spectra first (one worker task per reference file, for every operator its tasks
+    need), then the tasks with those spectra attached; at most ``limit`` tasks in flight.
+
+    A task has ``reference_path``, ``operators()``, ``reference_call(operators)``, a
+    ``reference_spectra`` dict (set here), ``run()`` (in the worker) and ``failed(text)`` (the
+    result when the worker died). ``on_result(task, result)`` is called in the caller's process
+    as each task finishes."""
+    operators: dict = {}  # reference path -> spectrum operators its tasks need
     for task in tasks:
-        ops = {SAUCD_OPERATORS[n] for n in task.metrics if n in SAUCD_OPERATORS}
-        if task.knots:
-            ops.add("cotan")
-        operators.setdefault(task.record.object, set()).update(ops)
-    waiting: dict = {}  # object -> its mesh tasks, until the reference spectra arrive
+        operators.setdefault(task.reference_path, set()).update(task.operators())
+    waiting: dict = {}  # reference path -> its tasks, until the reference spectra arrive
     ready = deque()
     for task in tasks:
-        if operators[task.record.object]:
-            waiting.setdefault(task.record.object, []).append(task)
+        if operators[task.reference_path]:
+            waiting.setdefault(task.reference_path, []).append(task)
         else:
             ready.append(task)
-    running = {pool.submit(reference_spectra, waiting[obj][0].reference_path,
-                           sorted(operators[obj]), cache_dir): obj for obj in waiting}
+    running = {}
+    for ref, group in waiting.items():
+        fn, *args = group[0].reference_call(sorted(operators[ref]))
+        running[pool.submit(fn, *args)] = ("reference", ref)
     while running or ready:
         while ready and len(running) - len(waiting) < limit:
             task = ready.popleft()
-            running[pool.submit(measure_mesh, task)] = task
+            running[pool.submit(task.run)] = task
         done, _ = wait(running, return_when=FIRST_COMPLETED)
         for future in done:
             item = running.pop(future)
-            if isinstance(item, str):  # an object's reference spectra
+            if isinstance(item, tuple):  # a reference's spectra
+                ref = item[1]
                 try:
                     spectra = future.result()
                 except Exception as exc:
                     text = f"reference spectra: {_error_text(exc)}"
-                    spectra = {op: text for op in operators[item]}
-                for task in waiting[item]:
+                    spectra = {op: text for op in operators[ref]}
+                for task in waiting[ref]:
                     task.reference_spectra = spectra
-                ready.extend(waiting.pop(item))
+                ready.extend(waiting.pop(ref))
                 continue
             try:
-                rows, knots = future.result()
+                result = future.result()
             except Exception as exc:  # the worker died, or the task could not be sent
-                rec = item.record
-                rows = [{"object": rec.object, "kind": rec.kind, "level": rec.level, "metric": n,
-                         "value": np.nan, "seconds": 0.0, "error": f"worker: {_error_text(exc)}"}
-                        for n in item.metrics]
-                knots = None
-            on_result(item, rows, knots)
+                result = item.failed(f"worker: {_error_text(exc)}")
+            on_result(item, result)
 
 
 def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", scheduler=None,
@@ -359,21 +387,32 @@ def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", s
             "versions": _versions(),
         })
 
-    # first write: the table and measure.json agree on the settings before any new cell lands
-    write(complete=not tasks)
-    if not tasks:
-        return csv
-    bar = tqdm(total=len(tasks), desc="measure", unit="mesh", disable=not progress,
-               file=sys.stderr)
-    last_write = time.perf_counter()
-
-    def on_result(task, rows, knots):
-        nonlocal last_write
+    def record(task, result):
+        rows, knots = result
         rec = task.record
         for row in rows:
             cells[(rec.object, rec.kind, rec.level, row["metric"])] = row
         if knots is not None:
             knot_rows[(rec.object, rec.kind, rec.level)] = knots
+
+    run_resumable(tasks, record, write, executor, jobs, scheduler, "measure", "mesh", progress)
+    return csv
+
+
+def run_resumable(tasks, record, write, executor="local", jobs=None, scheduler=None,
+                  desc="run", unit="task", progress=True) -> None:
+    """:func:`run_tasks` with a progress bar: ``record(task, result)`` stores each result as it
+    arrives, ``write(complete)`` rewrites the tables first (so they and their settings agree
+    before any new cell lands), every few seconds, when interrupted, and at the end."""
+    write(complete=not tasks)
+    if not tasks:
+        return
+    bar = tqdm(total=len(tasks), desc=desc, unit=unit, disable=not progress, file=sys.stderr)
+    last_write = time.perf_counter()
+
+    def on_result(task, result):
+        nonlocal last_write
+        record(task, result)
         bar.update(1)
         if time.perf_counter() - last_write > _WRITE_EVERY:
             write(complete=False)
@@ -384,14 +423,13 @@ def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", s
     limit = len(tasks) if executor == "dask" else 2 * (jobs or default_jobs())
     try:
         with make_executor(executor, jobs, scheduler) as pool:
-            _run(tasks, pool, limit, cache_dir, on_result)
+            run_tasks(tasks, pool, limit, on_result)
     except BaseException:  # interrupted or failed: keep what is finished
         write(complete=False)
         raise
     finally:
         bar.close()
     write(complete=True)
-    return csv
 
 
 def failed_cells(table: pd.DataFrame) -> pd.DataFrame:

@@ -1,0 +1,303 @@
+"""``shape_grading.compare`` and ``shape-grading compare``: every metric for your own meshes.
+
+``compare(test, reference)`` scores one test mesh (say a reconstruction) against its reference
+(the ground truth) with every registry metric that can run. Each mesh is a path, a
+``trimesh.Trimesh`` or a ``(vertices, faces)`` pair, read by the project's one loader
+(:mod:`meshinput`). The result is a plain dict (see :func:`compare`); metrics that cannot run
+here (ssfid without its weights) are reported as unavailable, never as a number.
+
+The spectral (SAUCD) metrics need a dense eigendecomposition, limited to ``max_vertices``
+vertices (default 20,000, env ``SHAPE_GRADING_MAX_VERTICES``). ``saucd_resolution=N`` decimates
+each mesh above N vertices to at most N (quadric edge collapse, the ``lowerResolution``
+decimation) for the spectral metrics only; the distance metrics always see the full meshes.
+Without it, a mesh above the limit is refused with a message naming the option.
+
+Batches (``--pairs``) are in :mod:`shape_grading.pairs`.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from .errors import ShapeGradingError
+from .measure import SAUCD_OPERATORS, UNAVAILABLE, _error_text, _options, parse_metrics
+
+# One phrase per metric for the table (the registry's ``description`` has the full definition).
+SUMMARY = {
+    "chamfer": "mean squared distance between the surfaces, in units of D²",
+    "fscore": "share of both surfaces within 1% of D of the other",
+    "iou": "overlap of the two solids (intersection / union)",
+    "uhd": "farthest reference point from the test surface, in units of D",
+    "hausdorff": "farthest point of either surface from the other, in units of D",
+    "ssfid": "distance between deep voxel features of the two solids",
+    "saucd": "difference of the shape spectra (geometry detail per frequency), 0..2",
+    "saucd_topo": "difference of the connectivity spectra, 0..2",
+    "saucd_weighted": "SAUCD weighted by frequency weights learned from people (all ones "
+                      "without --saucd-weights)",
+}
+FORMATS = ("table", "json", "csv")
+
+
+def summary(name: str) -> str:
+    """The one-phrase meaning of a metric (the first clause of its description if unlisted)."""
+    import metrics
+
+    return SUMMARY.get(name) or metrics.get(name).description.split(";")[0]
+
+
+def is_spectral(name: str) -> bool:
+    """A registry metric computed from mesh spectra (it takes precomputed spectra)."""
+    import metrics
+
+    return "test_spectrum" in metrics.get(name).options
+
+
+def spectral_mesh(mesh, resolution: int | None, max_vertices: int | None, label: str):
+    """The mesh the spectral metrics use: decimated to ≤ ``resolution`` vertices when given, else
+    the mesh itself if it is within the SAUCD vertex limit, else a refusal naming the option."""
+    from distortions.resample import decimate_vertices
+    from metrics.spectrum import max_vertices_limit
+
+    if resolution is not None:
+        return decimate_vertices(mesh, int(resolution))
+    limit = max_vertices_limit(max_vertices)
+    if len(mesh.vertices) > limit:
+        raise ShapeGradingError(
+            f"{label} has {len(mesh.vertices)} vertices, above the SAUCD limit of {limit}: pass "
+            f"--saucd-resolution N (API: saucd_resolution=N) to decimate both meshes for the "
+            f"spectral metrics, or raise the limit with --max-vertices")
+    return mesh
+
+
+def _spectra(mesh, operators, given, cache_dir, max_vertices) -> dict:
+    """operator → Spectrum, or an error string where it failed (``given`` ones are kept)."""
+    import metrics
+
+    out = dict(given or {})
+    for op in operators:
+        if op not in out:
+            try:
+                out[op] = metrics.spectrum(mesh, op, cache_dir=cache_dir, max_vertices=max_vertices)
+            except Exception as exc:
+                out[op] = _error_text(exc)
+    return out
+
+
+def _diagnostics(mesh, spec_mesh, spectra: dict) -> dict:
+    vertices = {len(s.eigenvalues) for s in spectra.values() if not isinstance(s, str)}
+    conditioning = {}
+    for op, s in spectra.items():
+        if isinstance(s, str) or s.conditioning is None:
+            continue
+        c = s.conditioning
+        conditioning[op] = {"faces_dropped": c.faces_dropped,
+                            "min_face_area_ratio": c.min_face_area_ratio,
+                            "eigenvalue_ratio": c.eigenvalue_ratio, "warning": c.warning}
+    spectral = len(spec_mesh.vertices) if spec_mesh is not None else (
+        vertices.pop() if len(vertices) == 1 else None)
+    return {"vertices": len(mesh.vertices), "faces": len(mesh.faces),
+            "spectral_vertices": spectral, "conditioning": conditioning}
+
+
+def score_pair(test, reference, names, options, resolution=None, max_vertices=None,
+               cache_dir=None, reference_spectra=None) -> dict:
+    """The :func:`compare` result for two validated ``Trimesh`` meshes.
+
+    ``options``: metric → keyword options; ``reference_spectra``: operator → Spectrum (or error
+    string) already computed for the reference at the spectral resolution. A metric that fails
+    gets ``None`` and its error; nothing here raises for one metric's sake."""
+    import metrics
+
+    spectral = [n for n in names if is_spectral(n)]
+    operators = sorted({SAUCD_OPERATORS[n] for n in spectral if n in SAUCD_OPERATORS})
+    meshes, spectra, failure = {}, {}, {}
+    for label, mesh, given in (("test", test, None), ("reference", reference, reference_spectra)):
+        meshes[label] = None
+        if not spectral:
+            spectra[label] = {}
+            continue
+        try:
+            if given is None:
+                meshes[label] = spectral_mesh(mesh, resolution, max_vertices, f"{label} mesh")
+        except Exception as exc:
+            failure[label] = _error_text(exc)
+        spectra[label] = _spectra(meshes[label], operators, given, cache_dir, max_vertices) \
+            if label not in failure else {}
+    values, errors, seconds = {}, {}, {}
+    for name in names:
+        metric = metrics.get(name)
+        kwargs = dict(options.get(name, {}))
+        pair = (test, reference)
+        start = time.perf_counter()
+        try:
+            if name in spectral:
+                if failure:
+                    raise RuntimeError("; ".join(failure.values()))
+                pair = (meshes["test"] or test, meshes["reference"] or reference)
+                kwargs["max_vertices"] = max_vertices
+                if name in SAUCD_OPERATORS:
+                    op = SAUCD_OPERATORS[name]
+                    for key, label in (("test_spectrum", "test"), ("reference_spectrum", "reference")):
+                        found = spectra[label][op]
+                        if isinstance(found, str):
+                            raise RuntimeError(f"{label} {op} spectrum: {found}")
+                        kwargs[key] = found
+            values[name] = metric(*pair, **kwargs)
+        except Exception as exc:
+            values[name], errors[name] = None, _error_text(exc)
+        seconds[name] = time.perf_counter() - start
+    return {
+        "values": values,
+        "lower_is_better": {n: metrics.get(n).lower_is_better for n in names},
+        "errors": errors,
+        "seconds": seconds,
+        "saucd": {
+            "resolution": resolution,
+            "test": _diagnostics(test, meshes["test"], spectra["test"]),
+            "reference": _diagnostics(reference, meshes["reference"], spectra["reference"]),
+        },
+    }
+
+
+def compare(test, reference, metrics="all", *, samples=30_000, seed=0, saucd_weights=None,
+            ssfid_weights=None, saucd_resolution=None, max_vertices=None, cache_dir=None) -> dict:
+    """Score ``test`` against ``reference`` with ``metrics`` ("all" or a list / comma string).
+
+    Returns ``{"test", "reference", "values": {metric: float or None}, "lower_is_better":
+    {metric: bool}, "errors": {metric: message}, "seconds": {metric: s}, "saucd": {"resolution",
+    "test": {...}, "reference": {...}}}``: ``errors`` holds every metric without a value
+    (``"unavailable: ..."`` when it cannot run here); the ``saucd`` diagnostics give each mesh's
+    vertex and face counts, the vertex count its spectrum used, and per operator the spectrum's
+    conditioning (``faces_dropped``, ``min_face_area_ratio``, ``eigenvalue_ratio``, ``warning``).
+
+    Options: ``samples``/``seed`` (distance metrics), ``saucd_weights`` (weights file for
+    saucd_weighted), ``ssfid_weights`` (Clsshapenet_128.pth, or env SHAPE_GRADING_SSFID_WEIGHTS),
+    ``saucd_resolution`` (decimate for the spectral metrics), ``max_vertices`` (SAUCD limit),
+    ``cache_dir`` (spectrum cache folder). Bad input raises ``ShapeGradingError``.
+    """
+    from .meshio import as_mesh
+
+    names = parse_metrics(metrics)
+    options, _ = _options(names, samples, seed, saucd_weights, ssfid_weights)
+    test_mesh, reference_mesh = as_mesh(test, "test mesh"), as_mesh(reference, "reference mesh")
+    if saucd_resolution is None and any(is_spectral(n) for n in names):  # refuse before work
+        for label, mesh in (("test mesh", test_mesh), ("reference mesh", reference_mesh)):
+            spectral_mesh(mesh, None, max_vertices, label)
+    result = score_pair(test_mesh, reference_mesh, names, options, saucd_resolution,
+                        max_vertices, cache_dir)
+    return {"test": _label(test), "reference": _label(reference), **result}
+
+
+def _label(mesh) -> str:
+    import os
+
+    return os.fspath(mesh) if isinstance(mesh, (str, os.PathLike)) else f"<{type(mesh).__name__}>"
+
+
+def failed(result: dict) -> list[str]:
+    """Metrics of a compare result that failed (unavailable ones are not failures)."""
+    return [n for n, e in result["errors"].items() if not e.startswith(UNAVAILABLE)]
+
+
+def format_value(value) -> str:
+    return "n/a" if value is None else f"{value:.6g}"
+
+
+def spectral_note(result: dict) -> str:
+    """One line on the meshes behind the spectral metrics: vertex counts, decimation, warnings."""
+    parts = []
+    for label in ("test", "reference"):
+        d = result["saucd"][label]
+        used = d["spectral_vertices"]
+        size = f"{d['vertices']} vertices" if used in (None, d["vertices"]) else \
+            f"{d['vertices']} → {used} vertices"
+        warnings = sorted({c["warning"] for c in d["conditioning"].values() if c["warning"]})
+        parts.append(f"{label} {size}" + (f" (warning: {'; '.join(warnings)})" if warnings else ""))
+    resolution = result["saucd"]["resolution"]
+    how = f"decimated to ≤ {resolution} vertices" if resolution else "full resolution"
+    return f"SAUCD spectra ({how}): " + ", ".join(parts)
+
+
+def table(result: dict) -> str:
+    """The plain-text table: metric, ↓/↑ (which way is better), value, one-phrase meaning."""
+    rows = []
+    for name, value in result["values"].items():
+        arrow = "↓" if result["lower_is_better"][name] else "↑"
+        meaning = result["errors"].get(name) or summary(name)
+        rows.append((name, arrow, format_value(value), meaning))
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{result['test']} vs {result['reference']} (↓ lower is better, ↑ higher is better)"]
+    lines += [f"  {n:<{width}}  {a}  {v:>11}  {m}" for n, a, v, m in rows]
+    if any(is_spectral(n) for n in result["values"]):
+        lines.append(spectral_note(result))
+    return "\n".join(lines)
+
+
+def csv_text(result: dict) -> str:
+    """CSV with columns metric, lower_is_better, value, error, meaning."""
+    import io
+
+    import pandas as pd
+
+    frame = pd.DataFrame([{"metric": n, "lower_is_better": result["lower_is_better"][n],
+                           "value": v, "error": result["errors"].get(n, ""), "meaning": summary(n)}
+                          for n, v in result["values"].items()])
+    buffer = io.StringIO()
+    frame.to_csv(buffer, index=False)
+    return buffer.getvalue()
+
+
+def add_arguments(parser) -> None:
+    from .executors import EXECUTORS
+
+    parser.add_argument("test", nargs="?", help="test mesh (e.g. your reconstruction)")
+    parser.add_argument("reference", nargs="?", help="reference mesh (the ground truth)")
+    parser.add_argument("--pairs", help="CSV of pairs (columns test, reference, optional name)")
+    parser.add_argument("--out", help="results CSV of a --pairs batch (resumable)")
+    parser.add_argument("--metrics", default="all", help="'all' or a comma-separated list")
+    parser.add_argument("--format", choices=FORMATS, default="table", help="output of one pair")
+    parser.add_argument("--saucd-weights", help="weights JSON for saucd_weighted (default all ones)")
+    parser.add_argument("--ssfid-weights",
+                        help="Clsshapenet_128.pth for ssfid (or env SHAPE_GRADING_SSFID_WEIGHTS)")
+    parser.add_argument("--saucd-resolution", type=int, metavar="N",
+                        help="decimate meshes above N vertices to N for the spectral metrics only")
+    parser.add_argument("--max-vertices", type=int, metavar="N",
+                        help="SAUCD vertex limit (default 20000 or env SHAPE_GRADING_MAX_VERTICES)")
+    parser.add_argument("--samples", type=int, default=30_000,
+                        help="surface samples per mesh for the distance metrics")
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed")
+    parser.add_argument("--jobs", type=int, help="worker processes of a batch (default: all cores)")
+    parser.add_argument("--executor", choices=EXECUTORS, default="local")
+    parser.add_argument("--scheduler", help="Dask scheduler address tcp://host:port (--executor dask)")
+
+
+def main(args) -> int:
+    if args.saucd_resolution is not None and args.saucd_resolution < 4:
+        raise ShapeGradingError("--saucd-resolution must be at least 4")
+    settings = dict(samples=args.samples, seed=args.seed, saucd_weights=args.saucd_weights,
+                    ssfid_weights=args.ssfid_weights, saucd_resolution=args.saucd_resolution,
+                    max_vertices=args.max_vertices)
+    if args.pairs:
+        if args.test or args.reference:
+            raise ShapeGradingError("give either TEST REFERENCE or --pairs CSV, not both")
+        if not args.out:
+            raise ShapeGradingError("--pairs needs --out RESULTS.csv")
+        from .pairs import main_batch
+
+        return main_batch(args, settings)
+    if not (args.test and args.reference):
+        raise ShapeGradingError("give a TEST and a REFERENCE mesh, or --pairs CSV --out CSV")
+    if args.out or args.jobs or args.scheduler or args.executor != "local":
+        raise ShapeGradingError("--out, --jobs, --executor and --scheduler are for --pairs batches")
+    result = compare(args.test, args.reference, args.metrics, **settings)
+    if args.format == "json":
+        print(json.dumps(result, indent=2))
+    elif args.format == "csv":
+        sys.stdout.write(csv_text(result))
+    else:
+        print(table(result))
+    for name in failed(result):
+        print(f"{name}: {result['errors'][name]}", file=sys.stderr)
+    return 1 if failed(result) else 0
+

@@ -1,0 +1,194 @@
+"""``shape-grading compare --pairs pairs.csv --out results.csv``: many (test, reference) pairs.
+
+``pairs.csv`` has the columns ``test`` and ``reference`` (mesh paths, relative ones taken from
+the CSV's folder) and an optional ``name`` (default: the test file's stem). Outputs, written
+atomically every few seconds and at the end:
+
+- ``results.csv`` / ``results.parquet``: one row per (pair, metric), columns ``name, test,
+  reference, metric, value, seconds, error, diagnostics``; ``error`` is ``""`` when the value is
+  fine, ``"unavailable: ..."`` for a metric that cannot run here, else the failure (a missing or
+  broken mesh marks every metric of its row). ``diagnostics`` (spectral metrics) gives the vertex
+  counts the spectra used and any conditioning warning.
+- ``results.json``: metrics, directions, the settings each metric depends on (including
+  ``saucd_resolution``), executor, elapsed seconds.
+
+Resumable like ``measure`` (same machinery, :mod:`shape_grading.measure`): rows already in the
+table without error, with the same settings, are kept. Each reference's spectra are computed
+once per run, in one task per reference file. Exit status 1 if any row failed.
+"""
+from __future__ import annotations
+
+import functools
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from .comparison import is_spectral, score_pair, spectral_mesh, spectral_note
+from .errors import ShapeGradingError
+from .executors import EXECUTORS, default_jobs
+from .fileio import write_json
+from .measure import (CACHE_ENV, SAUCD_OPERATORS, UNAVAILABLE, _error_text, _frame, _options,
+                      _versions, _write_table, failed_cells, kept_cells, parse_metrics,
+                      reference_spectra, run_resumable)
+
+COLUMNS = ["name", "test", "reference", "metric", "value", "seconds", "error", "diagnostics"]
+KEY = ["name", "test", "reference", "metric"]
+
+
+@dataclass
+class PairTask:
+    """One row of pairs.csv: the metrics still to compute and everything the worker needs."""
+
+    name: str
+    test: str  # as written in pairs.csv
+    reference: str
+    test_path: Path
+    reference_path: Path
+    metrics: list[str]
+    options: dict  # metric name -> keyword options
+    resolution: int | None
+    max_vertices: int | None
+    cache_dir: Path
+    reference_spectra: dict = field(default_factory=dict)  # operator -> Spectrum or error str
+
+    def operators(self) -> set[str]:
+        return {SAUCD_OPERATORS[n] for n in self.metrics if n in SAUCD_OPERATORS}
+
+    def reference_call(self, operators: list[str]) -> tuple:
+        prepare = functools.partial(spectral_mesh, resolution=self.resolution,
+                                    max_vertices=self.max_vertices,
+                                    label="reference mesh")
+        return (reference_spectra, self.reference_path, operators, self.cache_dir, prepare,
+                self.max_vertices)
+
+    def row(self, metric: str, value=np.nan, seconds=0.0, error="", diagnostics="") -> dict:
+        return {"name": self.name, "test": self.test, "reference": self.reference,
+                "metric": metric, "value": np.nan if value is None else value,
+                "seconds": seconds, "error": error, "diagnostics": diagnostics}
+
+    def failed(self, text: str) -> list[dict]:
+        return [self.row(m, error=text) for m in self.metrics]
+
+    def run(self) -> list[dict]:
+        from .meshio import load_mesh
+
+        try:
+            test, reference = load_mesh(self.test_path), load_mesh(self.reference_path)
+        except Exception as exc:
+            return self.failed(_error_text(exc))
+        given = self.reference_spectra if self.operators() else None
+        result = score_pair(test, reference, self.metrics, self.options, self.resolution,
+                            self.max_vertices, self.cache_dir, given)
+        note = spectral_note(result)
+        return [self.row(n, result["values"][n], result["seconds"][n], result["errors"].get(n, ""),
+                         note if is_spectral(n) else "")
+                for n in self.metrics]
+
+
+def read_pairs(path: Path) -> list[tuple[str, str, str, str]]:
+    """(name, test, reference, problem) per row; ``problem`` is "" for a usable row."""
+    if not path.is_file():
+        raise ShapeGradingError(f"{path}: pairs file not found")
+    try:
+        table = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except Exception as exc:
+        raise ShapeGradingError(f"{path}: not a CSV file ({exc})") from None
+    missing = [c for c in ("test", "reference") if c not in table.columns]
+    if missing:
+        raise ShapeGradingError(f"{path}: missing column(s) {', '.join(missing)} "
+                                "(expected test, reference and optional name)")
+    rows = []
+    for i, r in enumerate(table.to_dict("records"), start=2):  # line 1 is the header
+        test, reference = r["test"].strip(), r["reference"].strip()
+        name = r.get("name", "").strip() or Path(test).stem or f"row{i}"
+        empty = [c for c, v in (("test", test), ("reference", reference)) if not v]
+        rows.append((name, test, reference, f"line {i}: empty {' and '.join(empty)}" if empty else ""))
+    return rows
+
+
+def compare_pairs(pairs, out, metrics="all", jobs=None, executor="local", scheduler=None,
+                  samples=30_000, seed=0, saucd_weights=None, ssfid_weights=None,
+                  saucd_resolution=None, max_vertices=None, cache_dir=None,
+                  progress=True) -> Path:
+    """Compare every pair of ``pairs`` (a CSV path) into ``out`` (see module docstring)."""
+    import metrics as metric_lib
+
+    started = time.perf_counter()
+    pairs, csv = Path(pairs), Path(out)
+    names = parse_metrics(metrics)
+    if executor not in EXECUTORS:
+        raise ShapeGradingError(f"unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
+    if scheduler and executor != "dask":
+        raise ShapeGradingError("--scheduler needs --executor dask")
+    rows = read_pairs(pairs)
+    ssfid_weights = ssfid_weights or os.environ.get("SHAPE_GRADING_SSFID_WEIGHTS") or None
+    options, settings = _options(names, samples, seed, saucd_weights, ssfid_weights)
+    for name in names:
+        if is_spectral(name):
+            settings[name] = {**settings[name], "saucd_resolution": saucd_resolution,
+                              "max_vertices": max_vertices}
+    info_path = csv.with_suffix(".json")
+    cells = kept_cells(csv, info_path, settings, COLUMNS, KEY)
+    cache_dir = Path(cache_dir or os.environ.get(CACHE_ENV) or csv.parent / "cache" / "spectra")
+
+    tasks = []
+    for name, test, reference, problem in rows:
+        todo = [m for m in names if (name, test, reference, m) not in cells]
+        if not todo:
+            continue
+        task = PairTask(name, test, reference, pairs.parent / test, pairs.parent / reference,
+                        todo, {m: options[m] for m in todo}, saucd_resolution, max_vertices,
+                        cache_dir)
+        if problem:  # an unusable row is an error row at once
+            for row in task.failed(problem):
+                cells[tuple(row[k] for k in KEY)] = row
+        else:
+            tasks.append(task)
+
+    def write(complete: bool) -> None:
+        table = _frame(list(cells.values()), COLUMNS, KEY)
+        _write_table(table, csv)
+        write_json(info_path, {
+            "format": "shape-grading-compare/1",
+            "pairs": str(pairs),
+            "complete": complete,
+            "metrics": {n: {"lower_is_better": metric_lib.get(n).lower_is_better,
+                            "description": metric_lib.get(n).description} for n in names},
+            "settings": settings,
+            "saucd_resolution": saucd_resolution,
+            "spectrum_cache": str(cache_dir),
+            "executor": executor,
+            "scheduler": scheduler,
+            "jobs": jobs or (None if scheduler else default_jobs()),
+            "rows": int(len(table)),
+            "failed_rows": int(len(failed_cells(table))),
+            "unavailable_rows": int(table["error"].str.startswith(UNAVAILABLE).sum()),
+            "elapsed_seconds": round(time.perf_counter() - started, 3),
+            "versions": _versions(),
+        })
+
+    def record(task, result):
+        for row in result:
+            cells[tuple(row[k] for k in KEY)] = row
+
+    run_resumable(tasks, record, write, executor, jobs, scheduler, "compare", "pair", progress)
+    return csv
+
+
+def main_batch(args, settings: dict) -> int:
+    """``shape-grading compare --pairs``: run the batch, print a summary, exit 1 if a row failed."""
+    if args.jobs is not None and args.jobs < 1:
+        raise ShapeGradingError("--jobs must be at least 1")
+    csv = compare_pairs(args.pairs, args.out, metrics=args.metrics, jobs=args.jobs,
+                        executor=args.executor, scheduler=args.scheduler, **settings)
+    table = pd.read_parquet(csv.with_suffix(".parquet"))
+    failed = failed_cells(table)
+    unavailable = table["error"].str.startswith(UNAVAILABLE).sum()
+    print(f"{csv}: {len(table)} rows, {len(failed)} failed, {unavailable} unavailable")
+    for row in failed.head(10).itertuples(index=False):
+        print(f"  {row.name} {row.metric}: {row.error}", file=sys.stderr)
+    return 1 if len(failed) else 0
