@@ -460,10 +460,16 @@ def main(args) -> int:
                   executor=args.executor, scheduler=args.scheduler,
                   saucd_weights=args.saucd_weights, ssfid_weights=args.ssfid_weights,
                   samples=args.samples, seed=args.seed)
+    return print_summary(csv, "cells", lambda row: f"{row.object}_{row.kind}_{row.level}")
+
+
+def print_summary(csv: Path, noun: str, label) -> int:
+    """Print a finished table's counts and its first failures (``label(row)`` names a row's
+    subject); the exit status: 1 if any cell failed, else 0."""
     table = pd.read_parquet(csv.with_suffix(".parquet"))
     failed = failed_cells(table)
     unavailable = table["error"].str.startswith(UNAVAILABLE).sum()
-    print(f"{csv}: {len(table)} cells, {len(failed)} failed, {unavailable} unavailable")
+    print(f"{csv}: {len(table)} {noun}, {len(failed)} failed, {unavailable} unavailable")
     for row in failed.head(10).itertuples(index=False):
-        print(f"  {row.object}_{row.kind}_{row.level} {row.metric}: {row.error}", file=sys.stderr)
+        print(f"  {label(row)} {row.metric}: {row.error}", file=sys.stderr)
     return 1 if len(failed) else 0

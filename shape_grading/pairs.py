@@ -20,20 +20,20 @@ from __future__ import annotations
 
 import functools
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
 from .comparison import is_spectral, score_pair, spectral_mesh, spectral_note
 from .errors import ShapeGradingError
 from .executors import EXECUTORS, default_jobs
 from .fileio import write_json
 from .measure import (CACHE_ENV, SAUCD_OPERATORS, UNAVAILABLE, _error_text, _frame, _options,
                       _versions, _write_table, failed_cells, kept_cells, parse_metrics,
-                      reference_spectra, run_resumable)
+                      print_summary, reference_spectra, run_resumable)
 
 COLUMNS = ["name", "test", "reference", "metric", "value", "seconds", "error", "diagnostics"]
 KEY = ["name", "test", "reference", "metric"]
@@ -185,10 +185,4 @@ def main_batch(args, settings: dict) -> int:
         raise ShapeGradingError("--jobs must be at least 1")
     csv = compare_pairs(args.pairs, args.out, metrics=args.metrics, jobs=args.jobs,
                         executor=args.executor, scheduler=args.scheduler, **settings)
-    table = pd.read_parquet(csv.with_suffix(".parquet"))
-    failed = failed_cells(table)
-    unavailable = table["error"].str.startswith(UNAVAILABLE).sum()
-    print(f"{csv}: {len(table)} rows, {len(failed)} failed, {unavailable} unavailable")
-    for row in failed.head(10).itertuples(index=False):
-        print(f"  {row.name} {row.metric}: {row.error}", file=sys.stderr)
-    return 1 if len(failed) else 0
+    return print_summary(csv, "rows", lambda row: row.name)

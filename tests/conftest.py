@@ -32,3 +32,25 @@ def quick_references(quick_recipe) -> dict[str, trimesh.Trimesh]:
 def tiny_mesh() -> trimesh.Trimesh:
     """A closed icosphere of radius 1 (162 vertices, 320 faces)."""
     return trimesh.creation.icosphere(subdivisions=2)
+
+
+@pytest.fixture(scope="session")
+def sphere_pair(tmp_path_factory) -> dict:
+    """A perturbed icosphere ("test") and the icosphere ("reference"), 162 vertices each: for
+    each, ``{"path": str of its binary PLY, "trimesh": Trimesh, "arrays": (V, F) lists}``."""
+    import numpy as np
+
+    from shape_grading.meshio import save_ply
+
+    folder = tmp_path_factory.mktemp("sphere_pair")
+    reference = trimesh.creation.icosphere(subdivisions=2)
+    rng = np.random.default_rng(3)
+    test = trimesh.Trimesh(reference.vertices + rng.normal(0, 0.02, reference.vertices.shape),
+                           reference.faces, process=False)
+    forms = {}
+    for label, mesh in (("test", test), ("reference", reference)):
+        path = folder / f"{label}.ply"
+        save_ply(mesh, path)
+        forms[label] = {"path": str(path), "trimesh": mesh,
+                        "arrays": (mesh.vertices.tolist(), mesh.faces.tolist())}
+    return forms

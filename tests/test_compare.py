@@ -1,5 +1,6 @@
 """shape_grading.compare and `shape-grading compare`: one pair, the table, bad input, large meshes."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,17 +16,11 @@ from shape_grading.meshio import save_ply
 SAMPLES = 2000
 
 
-@pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    """A perturbed icosphere (test) and the icosphere (reference), saved as PLY."""
-    folder = tmp_path_factory.mktemp("pair")
-    reference = trimesh.creation.icosphere(subdivisions=2)
-    rng = np.random.default_rng(5)
-    test = trimesh.Trimesh(reference.vertices + rng.normal(0, 0.02, reference.vertices.shape),
-                           reference.faces, process=False)
-    save_ply(test, folder / "pred.ply")
-    save_ply(reference, folder / "gt.ply")
-    return folder / "pred.ply", folder / "gt.ply", test, reference
+@pytest.fixture
+def files(sphere_pair):
+    """(test path, reference path, test Trimesh, reference Trimesh)."""
+    t, r = sphere_pair["test"], sphere_pair["reference"]
+    return Path(t["path"]), Path(r["path"]), t["trimesh"], r["trimesh"]
 
 
 def test_compare_equals_the_registry_calls(files, monkeypatch):

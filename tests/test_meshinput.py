@@ -7,24 +7,7 @@ import trimesh
 import distortions
 import meshinput
 import metrics
-from shape_grading.meshio import MeshError, save_ply
-
-
-@pytest.fixture(scope="module")
-def pair(tmp_path_factory):
-    """A perturbed icosphere and its reference, each as (path, Trimesh, (V, F) pair)."""
-    folder = tmp_path_factory.mktemp("forms")
-    reference = trimesh.creation.icosphere(subdivisions=2)
-    rng = np.random.default_rng(3)
-    test = trimesh.Trimesh(reference.vertices + rng.normal(0, 0.02, reference.vertices.shape),
-                           reference.faces, process=False)
-    forms = {}
-    for label, mesh in (("test", test), ("reference", reference)):
-        path = folder / f"{label}.ply"
-        save_ply(mesh, path)
-        forms[label] = {"path": str(path), "trimesh": mesh,
-                        "arrays": (mesh.vertices.tolist(), mesh.faces.tolist())}
-    return forms
+from shape_grading.meshio import MeshError
 
 
 @pytest.fixture(scope="module")
@@ -40,10 +23,11 @@ def ssfid_random_weights(tmp_path_factory):
 
 
 @pytest.mark.parametrize("name", list(metrics.METRICS))
-def test_every_registry_metric_takes_all_three_forms(name, pair, ssfid_random_weights):
+def test_every_registry_metric_takes_all_three_forms(name, sphere_pair, ssfid_random_weights):
     options = {"samples": 2000} if "samples" in metrics.get(name).options else {}
     if name == "ssfid":
         options = {"weights": ssfid_random_weights, "resolution": 32}
+    pair = sphere_pair
     values = {form: metrics.get(name)(pair["test"][form], pair["reference"][form], **options)
               for form in ("path", "trimesh", "arrays")}
     assert np.isfinite(values["path"])
