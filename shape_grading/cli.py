@@ -18,6 +18,7 @@ COMMANDS = {
     "import-official": ("shape_grading.official", "import the published Shape Grading release"),
     "measure": ("shape_grading.measure", "compute every metric for every distorted mesh"),
     "compare": ("shape_grading.comparison", "score your own test mesh against its reference"),
+    "distort": ("shape_grading.distort", "apply one Table 1 distortion to any mesh, as build does"),
     "simulate": ("shape_grading.simulate", "play tournament sessions with simulated observers"),
     "scores": ("shape_grading.scores", "aggregate judgments into human scores"),
     "train-weights": ("shape_grading.train", "learn human-adjusted SAUCD weights"),
