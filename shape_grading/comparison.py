@@ -70,17 +70,19 @@ def spectral_mesh(mesh, resolution: int | None, max_vertices: int | None, label:
     return mesh
 
 
-def _spectra(mesh, operators, given, cache_dir, max_vertices) -> dict:
+def _spectra(mesh, operators, given, cache_dir, max_vertices, bar) -> dict:
     """operator → Spectrum, or an error string where it failed (``given`` ones are kept)."""
     import metrics
 
     out = dict(given or {})
     for op in operators:
         if op not in out:
+            bar.set_postfix_str(f"{op} spectrum of {len(mesh.vertices)} vertices")
             try:
                 out[op] = metrics.spectrum(mesh, op, cache_dir=cache_dir, max_vertices=max_vertices)
             except Exception as exc:
                 out[op] = _error_text(exc)
+        bar.update(1)
     return out
 
 
@@ -101,16 +103,20 @@ def _diagnostics(mesh, spec_mesh, spectra: dict) -> dict:
 
 
 def score_pair(test, reference, names, options, resolution=None, max_vertices=None,
-               cache_dir=None, reference_spectra=None) -> dict:
+               cache_dir=None, reference_spectra=None, progress=False) -> dict:
     """The :func:`compare` result for two validated ``Trimesh`` meshes.
 
     ``options``: metric → keyword options; ``reference_spectra``: operator → Spectrum (or error
     string) already computed for the reference at the spectral resolution. A metric that fails
-    gets ``None`` and its error; nothing here raises for one metric's sake."""
+    gets ``None`` and its error; nothing here raises for one metric's sake. ``progress``: a
+    progress bar (spectra, then metrics) on stderr."""
     import metrics
+    from tqdm import tqdm
 
     spectral = [n for n in names if is_spectral(n)]
     operators = sorted({SAUCD_OPERATORS[n] for n in spectral if n in SAUCD_OPERATORS})
+    bar = tqdm(total=2 * len(operators) + len(names), desc="compare", unit="step",
+               disable=not progress, file=sys.stderr)
     meshes, spectra, failure = {}, {}, {}
     for label, mesh, given in (("test", test, None), ("reference", reference, reference_spectra)):
         meshes[label] = None
@@ -122,14 +128,15 @@ def score_pair(test, reference, names, options, resolution=None, max_vertices=No
                 meshes[label] = spectral_mesh(mesh, resolution, max_vertices, f"{label} mesh")
         except Exception as exc:
             failure[label] = _error_text(exc)
-        spectra[label] = _spectra(meshes[label], operators, given, cache_dir, max_vertices) \
-            if label not in failure else {}
+        spectra[label] = {} if label in failure else _spectra(
+            meshes[label], operators, given, cache_dir, max_vertices, bar)
     values, errors, seconds = {}, {}, {}
     for name in names:
         metric = metrics.get(name)
         kwargs = dict(options.get(name, {}))
         pair = (test, reference)
         start = time.perf_counter()
+        bar.set_postfix_str(name)
         try:
             if name in spectral:
                 if failure:
@@ -147,6 +154,8 @@ def score_pair(test, reference, names, options, resolution=None, max_vertices=No
         except Exception as exc:
             values[name], errors[name] = None, _error_text(exc)
         seconds[name] = time.perf_counter() - start
+        bar.update(1)
+    bar.close()
     return {
         "values": values,
         "lower_is_better": {n: metrics.get(n).lower_is_better for n in names},
@@ -161,7 +170,8 @@ def score_pair(test, reference, names, options, resolution=None, max_vertices=No
 
 
 def compare(test, reference, metrics="all", *, samples=30_000, seed=0, saucd_weights=None,
-            ssfid_weights=None, saucd_resolution=None, max_vertices=None, cache_dir=None) -> dict:
+            ssfid_weights=None, saucd_resolution=None, max_vertices=None, cache_dir=None,
+            progress=False) -> dict:
     """Score ``test`` against ``reference`` with ``metrics`` ("all" or a list / comma string).
 
     Returns ``{"test", "reference", "values": {metric: float or None}, "lower_is_better":
@@ -174,7 +184,8 @@ def compare(test, reference, metrics="all", *, samples=30_000, seed=0, saucd_wei
     Options: ``samples``/``seed`` (distance metrics), ``saucd_weights`` (weights file for
     saucd_weighted), ``ssfid_weights`` (Clsshapenet_128.pth, or env SHAPE_GRADING_SSFID_WEIGHTS),
     ``saucd_resolution`` (decimate for the spectral metrics), ``max_vertices`` (SAUCD limit),
-    ``cache_dir`` (spectrum cache folder). Bad input raises ``ShapeGradingError``.
+    ``cache_dir`` (spectrum cache folder), ``progress`` (a progress bar on stderr). Bad input
+    raises ``ShapeGradingError``.
     """
     from .meshio import as_mesh
 
@@ -185,7 +196,7 @@ def compare(test, reference, metrics="all", *, samples=30_000, seed=0, saucd_wei
         for label, mesh in (("test mesh", test_mesh), ("reference mesh", reference_mesh)):
             spectral_mesh(mesh, None, max_vertices, label)
     result = score_pair(test_mesh, reference_mesh, names, options, saucd_resolution,
-                        max_vertices, cache_dir)
+                        max_vertices, cache_dir, progress=progress)
     return {"test": _label(test), "reference": _label(reference), **result}
 
 
@@ -290,7 +301,7 @@ def main(args) -> int:
         raise ShapeGradingError("give a TEST and a REFERENCE mesh, or --pairs CSV --out CSV")
     if args.out or args.jobs or args.scheduler or args.executor != "local":
         raise ShapeGradingError("--out, --jobs, --executor and --scheduler are for --pairs batches")
-    result = compare(args.test, args.reference, args.metrics, **settings)
+    result = compare(args.test, args.reference, args.metrics, progress=True, **settings)
     if args.format == "json":
         print(json.dumps(result, indent=2))
     elif args.format == "csv":
