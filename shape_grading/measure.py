@@ -90,7 +90,7 @@ class MeshTask:
     def operators(self) -> set[str]:
         """The spectrum operators of the reference this task needs."""
         ops = {SAUCD_OPERATORS[n] for n in self.metrics if n in SAUCD_OPERATORS}
-        return ops | {"cotan"} if self.knots else ops
+        return (ops | {"cotan"}) if self.knots else ops
 
     def reference_call(self, operators: list[str]) -> tuple:
         """(function, *arguments) of the worker task computing the reference's spectra."""

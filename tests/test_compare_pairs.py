@@ -103,3 +103,15 @@ def test_batch_input_errors(batch, capsys):
     assert cli_main(["compare", "--pairs", str(pairs)]) == 2
     assert "--pairs needs --out" in capsys.readouterr().err
     assert not (folder / "r.csv").exists()
+
+
+def test_batch_on_dask_equals_inline(batch):
+    pytest.importorskip("distributed")
+    folder, pairs = batch
+    inline = compare_pairs(pairs, folder / "inline.csv", "chamfer,saucd", jobs=1,
+                           samples=SAMPLES, progress=False)
+    dask = compare_pairs(pairs, folder / "dask.csv", "chamfer,saucd", jobs=1, executor="dask",
+                         samples=SAMPLES, progress=False)
+    a, b = pd.read_parquet(inline.with_suffix(".parquet")), pd.read_parquet(dask.with_suffix(".parquet"))
+    pd.testing.assert_frame_equal(a.drop(columns="seconds"), b.drop(columns="seconds"))
+    assert json.loads(dask.with_suffix(".json").read_text())["executor"] == "dask"
