@@ -141,7 +141,8 @@ def score_pair(test, reference, names, options, resolution=None, max_vertices=No
             if name in spectral:
                 if failure:
                     raise RuntimeError("; ".join(failure.values()))
-                pair = (meshes["test"] or test, meshes["reference"] or reference)
+                pair = tuple(full if meshes[label] is None else meshes[label]
+                             for label, full in (("test", test), ("reference", reference)))
                 kwargs["max_vertices"] = max_vertices
                 if name in SAUCD_OPERATORS:
                     op = SAUCD_OPERATORS[name]
