@@ -10,8 +10,18 @@
 #             component: largest  keep only the connected component with the most faces (optional)
 #             subdivide: k        k midpoint subdivisions (shape unchanged), to give a coarse source
 #                                 enough faces for the target (optional, default 0)
+#             remesh: {vertices: N, feature_angle: 90, passes: 2}
+#                                 isotropic explicit remeshing (pymeshlab) to N vertices ± 3 %: the
+#                                 target edge length is found by a short deterministic search;
+#                                 pinch vertices are split first, `passes` rounds of remeshing
+#                                 keep edges with a dihedral angle sharper than `feature_angle`
+#                                 degrees, then duplicate and zero-area faces are removed
+#                                 (optional; `null` in a profile override switches it off)
 #             faces: F            quadric decimation (fast-simplification) to F faces; a source at
 #                                 or below F is used as is (optional: absent = as is)
+#           and `accept: [gate, ...]`: quality gates this object may fail with only a warning in
+#           dataset.json (closed, manifold, components, degenerate, vertices); any other failed
+#           gate refuses the build. See docs/dataset-quality.md.
 # profiles  which objects to build, and optional `overrides`: a partial copy of `objects` / `kinds`
 #           merged over the values above (recorded in dataset.json).
 format: shape-grading-manifest/1
@@ -61,23 +71,36 @@ kinds:
       3: {sigma: 0.3}
       4: {sigma: 0.5}
 
+# Why remesh: the spectral metrics read the triangulation, not only the shape. Decimated to 6000
+# faces (the previous recipe) the references had slivers: bone's smallest face was 2.7e-25 of the
+# mean and its cotan spectrum bound 1.1e13 (others 1.7-5.8e5), min angles 0-3 degrees; the cow had
+# a pinch vertex. Isotropically remeshed to ~3000 vertices (about the old 6000 faces) with a 90
+# degree feature angle and two passes: min angles 10-31 degrees, bounds 1.6-9.7e4.
 objects:
-  airplane: {source: "pymeshlab:airplane.obj", faces: 6000}   # 10796 faces, closed
-  bunny: {source: "pymeshlab:bunny.obj", faces: 6000}         # 56172 faces, closed
-  cow: {source: "pymeshlab:cow.obj", faces: 6000}             # 5804 faces, closed: used as is
-  bone: {source: "pymeshlab:bone.ply", subdivide: 1, faces: 6000}  # 3022 faces, closed
+  airplane: {source: "pymeshlab:airplane.obj", remesh: {vertices: 3000}}  # 10796 faces, closed
+  bunny: {source: "pymeshlab:bunny.obj", remesh: {vertices: 3000}}        # 56172 faces, closed
+  cow: {source: "pymeshlab:cow.obj", remesh: {vertices: 3000}}            # 5804 faces, one pinch vertex
+  bone: {source: "pymeshlab:bone.ply", remesh: {vertices: 3000}}          # 3022 faces, closed
   # Not used: rangemaps/face000.ply is an open range scan (22 pieces); Poisson reconstruction
   # wraps an open surface in a box-sized blob, so its poissonReconNoise levels are meaningless.
 
 profiles:
   default:
     objects: [airplane, bunny, cow, bone]
-  quick:                        # two ~800-face objects for tests and CI
+  paper:                        # the authors' scale (~9000 vertices per mesh); not run by tests
+    objects: [airplane, bunny, cow, bone]
+    overrides:
+      objects:
+        airplane: {remesh: {vertices: 9000}}
+        bunny: {remesh: {vertices: 9000}}
+        cow: {remesh: {vertices: 9000}}
+        bone: {remesh: {vertices: 9000}}
+  quick:                        # two ~800-face objects for tests and CI, decimated (not remeshed)
     objects: [airplane, bone]
     overrides:
       objects:
-        airplane: {faces: 800}
-        bone: {subdivide: 0, faces: 800}
+        airplane: {remesh: null, faces: 800}
+        bone: {remesh: null, faces: 800}
       kinds:
         lowerResolution:        # Table 1 targets scaled to the 800-face references
           levels:

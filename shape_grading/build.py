@@ -37,6 +37,8 @@ from .errors import ShapeGradingError
 from .fileio import sha256_file, write_json
 from .manifest import ManifestError, ObjectSpec, Recipe, resolve
 from .meshio import load_mesh, save_ply, validate
+from .quality import QualityError, failed_gates, mesh_quality
+from .remesh import remesh
 
 JOURNAL = ".build-journal.json"
 _VERSIONED = ("shape-grading", "numpy", "scipy", "trimesh", "pymeshlab", "fast-simplification")
@@ -66,8 +68,9 @@ def content_key(value) -> str:
 
 # --- the two kinds of work, run in the main process or in pool workers -------------------------
 
-def prepare_reference(spec: ObjectSpec) -> tuple[trimesh.Trimesh, bool]:
-    """Load an object's source and prepare it (component, subdivide, faces); return (mesh, decimated)."""
+def prepare_reference(spec: ObjectSpec) -> tuple[trimesh.Trimesh, dict]:
+    """Load an object's source and prepare it (component, subdivide, remesh, faces); return
+    (mesh, {"decimated": bool, "remesh": search record or None})."""
     mesh = load_mesh(spec.path)
     if spec.component == "largest":
         parts = mesh.split(only_watertight=False)
@@ -76,19 +79,40 @@ def prepare_reference(spec: ObjectSpec) -> tuple[trimesh.Trimesh, bool]:
     for _ in range(spec.subdivide):
         v, f = trimesh.remesh.subdivide(mesh.vertices, mesh.faces)
         mesh = validate(v, f, source=str(spec.path))
+    searched = None
+    if spec.remesh is not None:
+        remeshed, searched = remesh(mesh, name=spec.name, **spec.remesh)
+        mesh = validate(remeshed.vertices, remeshed.faces, source=str(spec.path))
     decimated = spec.faces is not None and len(mesh.faces) > spec.faces
     if decimated:
         small = decimate(mesh, spec.faces)
         mesh = validate(small.vertices, small.faces, source=str(spec.path))
-    return mesh, decimated
+    return mesh, {"decimated": decimated, "remesh": searched}
 
 
-def _make_reference(spec: ObjectSpec, out: Path) -> dict:
-    mesh, decimated = prepare_reference(spec)
-    path = out / "reference" / f"{spec.name}.ply"
-    save_ply(mesh, path)
-    return {"vertices": len(mesh.vertices), "faces": len(mesh.faces), "decimated": decimated,
-            "sha256": sha256_file(path)}
+def _prepare(spec: ObjectSpec) -> dict:
+    """A prepared reference, not yet written: its arrays, preparation record and quality."""
+    mesh, record = prepare_reference(spec)
+    return {"arrays": (mesh.vertices, mesh.faces), "vertices": len(mesh.vertices),
+            "faces": len(mesh.faces), **record, "quality": mesh_quality(mesh)}
+
+
+def _check_gates(recipe: Recipe, refs: dict[str, dict]) -> list[str]:
+    """Warnings for the accepted failed gates; raise QualityError (one line per refused gate)."""
+    refused, warnings = [], []
+    for spec in recipe.objects:
+        for gate, problem in failed_gates(refs[spec.name]["quality"]).items():
+            if gate in spec.accept:
+                warnings.append(f"{spec.name}: quality gate '{gate}' failed (accepted): {problem}")
+            elif spec.user:
+                refused.append(f"--mesh {spec.name}: quality gate '{gate}' failed: {problem}")
+            else:
+                refused.append(f"{spec.name}: quality gate '{gate}' failed: {problem}; fix the "
+                               f"source or add {gate} to objects.{spec.name}.accept in "
+                               f"{recipe.manifest_name}")
+    if refused:
+        raise QualityError("\n".join(refused))
+    return warnings
 
 
 def _make_distorted(task: dict) -> dict:
@@ -98,7 +122,7 @@ def _make_distorted(task: dict) -> dict:
     mesh = validate(result.vertices, result.faces, source=task["name"])
     save_ply(mesh, task["out"])
     return {"vertices": len(mesh.vertices), "faces": len(mesh.faces), "noop": noop,
-            "sha256": sha256_file(task["out"])}
+            "sha256": sha256_file(task["out"]), "quality": mesh_quality(mesh)}
 
 
 # --- bookkeeping ---------------------------------------------------------------------------
@@ -118,7 +142,7 @@ def _previous_records(out: Path) -> dict[str, dict]:
 
 
 def _still_valid(out: Path, rec: dict | None, key: str) -> bool:
-    if rec is None or rec.get("key") != key:
+    if rec is None or rec.get("key") != key or "quality" not in rec:
         return False
     path = out / rec["path"]
     return path.is_file() and sha256_file(path) == rec.get("sha256")
@@ -168,14 +192,14 @@ def build_dataset(
 ) -> Path:
     """Build (or finish building) the dataset of ``profile`` into ``out``; return ``out``.
 
-    The manifest and every input file are checked first (``ManifestError``); then references,
+    The manifest and every input file are checked first (``ManifestError``); then every reference
+    is prepared and must pass the quality gates (``QualityError``) before anything is written;
     then the 28 distorted meshes per object. ``jobs > 1`` uses a process pool with the same result.
     """
     recipe = resolve(manifest, profile, objects, extra_meshes)
     if jobs < 1:
         raise ManifestError(f"--jobs must be at least 1, got {jobs}")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     for stale in [*out.glob("reference/.*.tmp"), *out.glob("distorted/.*.tmp"), *out.glob(".*.tmp")]:
         stale.unlink()  # temporaries of a killed run (files are renamed into place when complete)
     software = software_versions()
@@ -187,19 +211,27 @@ def build_dataset(
         done[record["path"]] = record
         write_json(out / JOURNAL, {**journal_base, "meshes": sorted(done.values(), key=lambda r: r["path"])})
 
-    def run(stage: str, todo: dict[str, tuple[dict, tuple]]) -> None:
+    def run(stage: str, todo: dict[str, tuple[dict, tuple]], on_done) -> None:
         calls = [(rel, fn_args[0], fn_args[1:]) for rel, (_, fn_args) in todo.items()]
-        _run(pool, calls, lambda rel, res: finish({**todo[rel][0], **res}), stage, progress)
+        _run(pool, calls, lambda rel, res: on_done({**todo[rel][0], **res}), stage, progress)
 
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) if jobs > 1 else None
     try:
-        run("references", _reference_work(out, recipe, software, previous, done))
-        run("distorted", _distorted_work(out, recipe, software, previous, done))
+        prepared: dict[str, dict] = {}
+        run("references", _reference_work(out, recipe, software, previous, done),
+            lambda rec: prepared.__setitem__(rec["path"], rec))
+        gate_warnings = _check_gates(recipe, {r["object"]: r for r in [*done.values(), *prepared.values()]})
+        out.mkdir(parents=True, exist_ok=True)  # only now: a refused build leaves no folder
+        for rel, record in prepared.items():
+            vertices, faces = record.pop("arrays")
+            save_ply(trimesh.Trimesh(vertices, faces, process=False), out / rel)
+            finish({**record, "sha256": sha256_file(out / rel)})
+        run("distorted", _distorted_work(out, recipe, software, previous, done), finish)
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
 
-    info = _dataset_info(recipe, software, done)
+    info = _dataset_info(recipe, software, done, gate_warnings)
     for warning in info["warnings"]:
         tqdm.write(f"warning: {warning}", file=sys.stderr)
     write_json(out / "dataset.json", info)
@@ -221,7 +253,7 @@ def _reference_work(out, recipe, software, previous, done) -> dict[str, tuple[di
             continue
         record = {"object": spec.name, "path": rel, "key": key, "source": spec.source,
                   "prepare": spec.to_json()}
-        todo[rel] = (record, (_make_reference, spec, out))
+        todo[rel] = (record, (_prepare, spec))
     return todo
 
 
@@ -249,13 +281,18 @@ def _distorted_work(out, recipe, software, previous, done) -> dict[str, tuple[di
     return todo
 
 
-def _dataset_info(recipe: Recipe, software: dict, done: dict[str, dict]) -> dict:
+def _dataset_info(recipe: Recipe, software: dict, done: dict[str, dict],
+                  gate_warnings: list[str]) -> dict:
     objects = {s.name: done[f"reference/{s.name}.ply"] for s in recipe.objects}
     meshes = [done[f"distorted/{mesh_name(s.name, k, lv)}.ply"]
               for s in recipe.objects for k in distortions.KINDS for lv in distortions.LEVELS]
-    warnings = [f"{m['name']}: reference has {objects[m['object']]['faces']} faces, at or below the "
-                f"target {m['params']['faces']}; the mesh is an unchanged copy (noop)"
-                for m in meshes if m["noop"]]
+    warnings = gate_warnings + [
+        f"{m['name']}: reference has {objects[m['object']]['faces']} faces, at or below the "
+        f"target {m['params']['faces']}; the mesh is an unchanged copy (noop)"
+        for m in meshes if m["noop"]]
+    warnings += [f"{m['name']}: {problem}; the spectral metrics will refuse it"
+                 for m in meshes for gate, problem in failed_gates(m["quality"]).items()
+                 if gate == "vertices"]
     return {"format": FORMAT, "source": "build", "profile": recipe.profile, "seed": recipe.seed,
             "manifest": recipe.to_json(), "software": software, "objects": objects,
             "meshes": meshes, "warnings": warnings}

@@ -19,10 +19,15 @@ from distortions import KINDS, LEVELS, PARAMETERS
 
 from .errors import ShapeGradingError
 from .fileio import sha256_file
+from .quality import GATES
 
 FORMAT = "shape-grading-manifest/1"
 PYMESHLAB_PREFIX = "pymeshlab:"
-OBJECT_KEYS = {"source", "faces", "subdivide", "component"}
+OBJECT_KEYS = {"source", "faces", "subdivide", "component", "remesh", "accept"}
+REMESH_KEYS = {"vertices", "feature_angle", "passes"}
+# Own meshes (--mesh) are used as they are: a failed gate is a warning, except the vertex limit
+# (the spectral metrics would fail on every mesh of the object).
+USER_ACCEPT = ("closed", "manifold", "components", "degenerate")
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9-]*$")
 
 
@@ -55,10 +60,13 @@ class ObjectSpec:
     faces: int | None = None  # decimation target; None = as is
     subdivide: int = 0  # midpoint subdivisions before decimation
     component: str | None = None  # "largest" or None
+    remesh: dict | None = None  # {"vertices", "feature_angle", "passes"} or None
+    accept: tuple[str, ...] = ()  # quality gates whose failure is only a warning
+    user: bool = False  # a --mesh object
 
     def to_json(self) -> dict:
         return {"source": self.source, "faces": self.faces, "subdivide": self.subdivide,
-                "component": self.component}
+                "component": self.component, "remesh": self.remesh, "accept": list(self.accept)}
 
 
 @dataclass(frozen=True)
@@ -178,6 +186,34 @@ class _Checker:
             if value["component"] != "largest":
                 self.fail(f"{where}.component", f"expected 'largest', got {_show(value['component'])}")
             out["component"] = "largest"
+        if "remesh" in value:
+            out["remesh"] = self.remesh(value["remesh"], f"{where}.remesh", partial)
+        if "accept" in value:
+            accept = value["accept"]
+            if not isinstance(accept, list) or any(g not in GATES for g in accept):
+                self.fail(f"{where}.accept", f"expected a list of gates ({', '.join(GATES)}), "
+                                             f"got {_show(accept)}")
+            out["accept"] = tuple(g for g in GATES if g in accept)
+        return out
+
+    def remesh(self, value, where: str, partial: bool) -> dict | None:
+        """``null`` (no remeshing, e.g. in a profile override) or the remeshing parameters."""
+        if value is None:
+            return None
+        value = self.mapping(value, where)
+        unknown = sorted(set(map(str, value)) - REMESH_KEYS)
+        if unknown:
+            self.fail(f"{where}.{unknown[0]}", f"unknown key (expected {', '.join(sorted(REMESH_KEYS))})")
+        if "vertices" not in value and not partial:
+            self.fail(where, "missing 'vertices'")
+        out = {}
+        if "vertices" in value:
+            out["vertices"] = self.number(value["vertices"], f"{where}.vertices", int, "positive")
+        if "feature_angle" in value:
+            out["feature_angle"] = self.number(value["feature_angle"], f"{where}.feature_angle",
+                                               float, "positive")
+        if "passes" in value:
+            out["passes"] = self.number(value["passes"], f"{where}.passes", int, "positive")
         return out
 
 
@@ -273,8 +309,9 @@ def resolve(
 ) -> Recipe:
     """Resolve ``profile`` of ``manifest`` into a :class:`Recipe`, checking every input file.
 
-    ``objects`` selects a subset of the profile's objects (``None`` = all). ``extra_meshes``
-    (name → path, the ``--mesh NAME=PATH`` option) adds user objects used as they are; a
+    ``objects`` selects a subset of the profile's objects (``None`` = all; it may also name
+    ``--mesh`` objects, which are always built). ``extra_meshes`` (name → path, the
+    ``--mesh NAME=PATH`` option) adds user objects used as they are (gates: ``USER_ACCEPT``); a
     relative path is taken from the current folder.
     """
     path, doc = load_manifest(manifest)
@@ -283,21 +320,28 @@ def resolve(
         check.fail("profiles", f"unknown profile {profile!r} (defined: {', '.join(doc['profiles'])})")
     prof = doc["profiles"][profile]
     names = prof["objects"]
+    pairs = list(extra_meshes.items() if isinstance(extra_meshes, Mapping) else (extra_meshes or []))
     if objects is not None:
         chosen = list(objects)
+        own = [name for name, _ in pairs]
         for obj in chosen:
-            if obj not in names:
-                check.fail(f"profiles.{profile}.objects", f"--objects: {obj!r} is not an object of this profile ({', '.join(names)})")
+            if obj not in names and obj not in own:
+                check.fail(f"profiles.{profile}.objects", f"--objects: {obj!r} is neither an object of this profile ({', '.join(names)}) nor a --mesh name")
         names = [n for n in names if n in chosen]
     specs = []
     for name in names:
-        entry = {"subdivide": 0, **doc["objects"][name], **prof["overrides"]["objects"].get(name, {})}
+        base, over = doc["objects"][name], prof["overrides"]["objects"].get(name, {})
+        entry = {"subdivide": 0, **base, **over}
+        if entry.get("remesh") is not None and over.get("remesh") is not None:
+            entry["remesh"] = {**(base.get("remesh") or {}), **over["remesh"]}
+        if entry.get("remesh") is not None and "vertices" not in entry["remesh"]:
+            check.fail(f"profiles.{profile}.overrides.objects.{name}.remesh", "missing 'vertices'")
         where = f"objects.{name}.source"
         specs.append(ObjectSpec(name=name, source=entry["source"],
                                 path=_resolve_source(entry["source"], path.parent, where, path),
                                 faces=entry.get("faces"), subdivide=entry["subdivide"],
-                                component=entry.get("component")))
-    pairs = extra_meshes.items() if isinstance(extra_meshes, Mapping) else (extra_meshes or [])
+                                component=entry.get("component"), remesh=entry.get("remesh"),
+                                accept=entry.get("accept", ())))
     for name, mesh_path in pairs:
         where = f"--mesh {name}={mesh_path}"
         if not isinstance(name, str) or not NAME_PATTERN.match(name):
@@ -306,7 +350,8 @@ def resolve(
             raise ManifestError(f"{where}: object {name!r} already exists in profile {profile!r}")
         if not Path(mesh_path).is_file():
             raise ManifestError(f"{where}: file not found")
-        specs.append(ObjectSpec(name=name, source=str(mesh_path), path=Path(mesh_path).resolve()))
+        specs.append(ObjectSpec(name=name, source=str(mesh_path), path=Path(mesh_path).resolve(),
+                                accept=USER_ACCEPT, user=True))
     if not specs:
         raise ManifestError(f"{path.name}: profile {profile!r}: no objects selected and no --mesh given")
     params = copy.deepcopy(doc["kinds"])

@@ -175,9 +175,9 @@ def test_reference_preparation_component_subdivide_decimate(tmp_path):
     src = tmp_path / "two.obj"
     trimesh.util.concatenate([small, big]).export(src)
     spec = ObjectSpec("two", "two.obj", src, faces=1000, subdivide=1, component="largest")
-    mesh, decimated = prepare_reference(spec)
+    mesh, prep = prepare_reference(spec)
     # largest component (320 faces) -> one midpoint subdivision (1280) -> decimated to 1000
-    assert decimated and len(mesh.faces) == 1000 and mesh.is_watertight
+    assert prep == {"decimated": True, "remesh": None} and len(mesh.faces) == 1000 and mesh.is_watertight
     assert np.linalg.norm(mesh.vertices, axis=1).max() < 2.1  # the small sphere (at x=10) is gone
     as_is = prepare_reference(ObjectSpec("two", "two.obj", src, faces=None))
-    assert as_is[1] is False and len(as_is[0].faces) == 400
+    assert as_is[1]["decimated"] is False and len(as_is[0].faces) == 400

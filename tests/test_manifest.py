@@ -138,9 +138,9 @@ def test_missing_manifest(tmp_path):
 
 
 def test_bad_selection(tmp_path):
-    with pytest.raises(ManifestError, match=r"profiles: unknown profile 'huge' \(defined: default, quick\)"):
+    with pytest.raises(ManifestError, match=r"profiles: unknown profile 'huge' \(defined: default, paper, quick\)"):
         resolve(profile="huge")
-    with pytest.raises(ManifestError, match=r"--objects: 'cow' is not an object of this profile"):
+    with pytest.raises(ManifestError, match=r"--objects: 'cow' is neither an object of this profile .* nor a --mesh name"):
         resolve(profile="quick", objects=["cow"])
     with pytest.raises(ManifestError, match=r"--mesh ball=.*: file not found"):
         resolve(profile="quick", extra_meshes={"ball": tmp_path / "ball.obj"})
