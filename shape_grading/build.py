@@ -307,22 +307,35 @@ def _mesh_option(text: str) -> tuple[str, str]:
     return name, path
 
 
+def add_selection_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--objects`` and ``--mesh`` (shared by ``build`` and ``run``); see :func:`selection`."""
+    parser.add_argument("--objects", default=None,
+                        help="comma-separated subset of the profile's objects and --mesh names "
+                        "(default: all; --mesh objects are always built)")
+    parser.add_argument("--mesh", action="append", type=_mesh_option, default=[], metavar="NAME=PATH",
+                        help="add your own reference mesh as object NAME (repeatable; used as is, "
+                        "checked by the quality gates)")
+
+
+def selection(args: argparse.Namespace) -> dict:
+    """The ``objects`` and ``extra_meshes`` arguments of :func:`build_dataset` from the options."""
+    objects = [o.strip() for o in args.objects.split(",") if o.strip()] if args.objects else None
+    return {"objects": objects, "extra_meshes": args.mesh}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--manifest", type=Path, default=None,
                         help="recipe file (default: the repository's data_manifest.yaml)")
-    parser.add_argument("--profile", default="default", help="profile of the manifest (default, quick, ...)")
+    parser.add_argument("--profile", default="default",
+                        help="profile of the manifest (default, quick, paper, ...)")
     parser.add_argument("--out", type=Path, default=None, help="dataset folder (default: out/PROFILE)")
-    parser.add_argument("--objects", default=None,
-                        help="comma-separated subset of the profile's objects (default: all)")
-    parser.add_argument("--mesh", action="append", type=_mesh_option, default=[], metavar="NAME=PATH",
-                        help="add your own reference mesh as object NAME (repeatable; used as is)")
+    add_selection_arguments(parser)
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
 
 
 def main(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("out") / args.profile
-    objects = [o.strip() for o in args.objects.split(",") if o.strip()] if args.objects else None
-    build_dataset(out, manifest=args.manifest, profile=args.profile, objects=objects,
-                  extra_meshes=args.mesh, jobs=args.jobs)
+    build_dataset(out, manifest=args.manifest, profile=args.profile, jobs=args.jobs,
+                  **selection(args))
     print(out / "dataset.json")
     return 0

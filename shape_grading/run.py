@@ -36,7 +36,8 @@ from .train import DEFAULT_EPSILON, HELDOUT_FILE
 STATE_FILE = "run-state.json"
 SOURCE_FILE = "source.json"  # which judgment database state the scores were computed from
 PROFILES = {"quick": {"subjects": 4, "bootstrap": 200},
-            "default": {"subjects": 12, "bootstrap": 1000}}
+            "default": {"subjects": 12, "bootstrap": 1000},
+            "paper": {"subjects": 12, "bootstrap": 1000}}
 
 
 def _fingerprint(inputs, settings) -> str:
@@ -140,8 +141,11 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
 def run(profile: str = "default", dataset=None, out=None, jobs: int | None = None,
         subjects: int | None = None, oracle: str = "levels", noise: float = 0.5, seed: int = 0,
         bootstrap: int | None = None, epsilon: float = DEFAULT_EPSILON,
-        progress: bool = True, say=None) -> Path:
-    """The whole pipeline; returns the report's ``index.html``."""
+        progress: bool = True, say=None, objects=None, extra_meshes=None) -> Path:
+    """The whole pipeline; returns the report's ``index.html``.
+
+    ``objects`` and ``extra_meshes`` (own meshes, name → path) select what is built, as in
+    :func:`shape_grading.build.build_dataset`."""
     from .build import build_dataset
     from .measure import measure
     from .report import report
@@ -158,7 +162,8 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
     if dataset is None:
         say(f"build: profile {profile} -> {out / 'dataset'}")
         ds_dir = Path(build_dataset(out / "dataset", profile=profile, jobs=jobs or 1,
-                                    progress=progress))
+                                    progress=progress, objects=objects,
+                                    extra_meshes=extra_meshes))
     else:
         ds_dir = Path(dataset)
     Dataset(ds_dir)  # clear error when the folder is not a dataset
@@ -217,8 +222,11 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
 
 
 def add_arguments(parser) -> None:
+    from .build import add_selection_arguments
+
     parser.add_argument("--profile", default="default", choices=list(PROFILES),
                         help="dataset profile to build and its defaults (default: default)")
+    add_selection_arguments(parser)
     parser.add_argument("--dataset", help="use this dataset folder instead of building one "
                         "(e.g. from import-official)")
     parser.add_argument("--out", help="output folder (default out/PROFILE)")
@@ -237,8 +245,13 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    from .build import selection
+
+    if args.dataset and (args.mesh or args.objects):
+        raise ShapeGradingError("--mesh and --objects choose what is built; they cannot be "
+                                "combined with --dataset")
     index = run(args.profile, args.dataset, args.out, args.jobs, args.subjects, args.oracle,
-                args.noise, args.seed, args.bootstrap, args.epsilon)
+                args.noise, args.seed, args.bootstrap, args.epsilon, **selection(args))
     print(f"report: {index}")
     print((index.parent / "tables" / "srocc.md").read_text(), end="")
     return 0

@@ -152,7 +152,7 @@ def test_cli_mesh_option_and_errors(tmp_path, capsys):
     assert code == 2
     errors = [line for line in err.splitlines() if "error:" in line]
     assert len(errors) == 1 and "broken.obj" in errors[0]  # one line naming the file
-    assert not (out / "dataset.json").exists()
+    assert not out.exists()  # a failed build leaves no (empty) output folder
     with pytest.raises(SystemExit):
         cli_main(["build", "--mesh", "no-equals-sign"])
     code = cli_main(["build", "--profile", "huge", "--out", str(tmp_path / "x")])
