@@ -122,3 +122,17 @@ def html(frame: pd.DataFrame) -> str:
                    + "".join(f"<td>{escape(_cell(c, row[c]))}</td>" for c in COLUMNS) + "</tr>"
                    for _, row in frame.iterrows())
     return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def section(info: dict, contact_sheets: list[str]) -> str:
+    """The report's "Dataset" section: the quality table of :func:`table` and the contact sheets
+    (image paths relative to the page)."""
+    frame = table(info)
+    parts = ["<h2>Dataset</h2><p class=small>Mesh quality as recorded by <code>build</code>: "
+             "references first, then per distortion kind the worst value over its meshes. "
+             "λ bound: 2·max L_ii of the cotan operator, an upper bound of its largest "
+             "eigenvalue (seed §2). <a href='dataset_quality.csv'>dataset_quality.csv</a></p>"]
+    parts.append(html(frame) if len(frame) else
+                 "<p>No quality records (this dataset was not made by <code>build</code>).</p>")
+    parts += [f"<img src='{escape(path)}'>" for path in contact_sheets]
+    return "".join(parts)

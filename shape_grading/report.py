@@ -11,6 +11,7 @@ external weights file (trained elsewhere), else the row is reported unavailable.
 
 Outputs in ``OUT``: ``benchmark.csv`` (the tidy table, with an ``observers`` column),
 ``tables/{criterion}.md|.tex|.csv``, ``kinds.csv`` (per-kind breakdown), ``paired_tests.csv``,
+``dataset_quality.csv`` (the mesh-quality table of :mod:`shape_grading.quality`),
 ``figures/*.png``, ``report.json`` (counts and settings) and ``index.html``. When any score
 came from simulated observers every table and the page say so at the top.
 """
@@ -24,7 +25,7 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from . import figures, tables
+from . import figures, quality, tables
 from .correlation import (CRITERIA, Benchmark, read_human_scores, read_measure_table,
                           recorded_directions)
 from .dataset import Dataset
@@ -144,6 +145,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     kinds = bench.kind_breakdown()
     write_text(out / "kinds.csv", kinds.assign(observers=note or "human").to_csv(
         index=False, float_format="%.6f"))
+    write_text(out / "dataset_quality.csv", quality.table(ds.info).to_csv(index=False))
     paired = _paired_tests(bench, tidy)
     write_text(out / "paired_tests.csv", paired.assign(observers=note or "human").to_csv(
         index=False, float_format="%.6f"))
@@ -279,12 +281,12 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
             p = (fold.get("heldout_saucd") or {}).get("srocc")
             parts.append(f"<tr><th>{escape(obj)}</th><td>{_fmt(w)}</td><td>{_fmt(p)}</td></tr>")
         parts.append("</table>")
+    parts.append(quality.section(ds.info, [f"figures/contact_{obj}.png" for obj in ds.objects]
+                                 if contact_sheets else []))
     parts.append("<h2>Per object</h2>" if draw else "")
     for obj in ds.objects if draw else []:
         parts.append(f"<h3>{escape(obj)}</h3><img src='figures/scatter_{escape(obj)}.png'>"
                      f"<img src='figures/spectra_{escape(obj)}.png'>")
-        if contact_sheets:
-            parts.append(f"<img src='figures/contact_{escape(obj)}.png'>")
     if summary["figure_problems"]:
         parts.append("<p class=small>Figures not drawn: "
                      + escape("; ".join(summary["figure_problems"])) + "</p>")

@@ -12,7 +12,7 @@ from shape_grading.build import build_dataset
 from shape_grading.cli import main as cli_main
 from shape_grading.manifest import ManifestError, default_manifest_path, pymeshlab_samples, resolve
 from shape_grading.meshio import load_mesh
-from shape_grading.quality import GATES, QualityError, mesh_quality, table
+from shape_grading.quality import GATES, QualityError, failed_gates, mesh_quality, section, table
 from shape_grading.remesh import remesh
 from metrics.laplacian import laplacian
 from metrics.spectrum import MAX_VERTICES_ENV
@@ -180,7 +180,6 @@ def test_each_gate_refuses_a_mesh_made_to_fail_it(gate, tmp_path, monkeypatch):
     monkeypatch.setenv(MAX_VERTICES_ENV, "100" if gate == "vertices" else "20000")
     _failing(gate).export(tmp_path / "x.ply")
     q = mesh_quality(load_mesh(tmp_path / "x.ply"))
-    from shape_grading.quality import failed_gates
     assert list(failed_gates(q)) == [gate]  # the mesh fails this gate only
     manifest = _manifest(tmp_path, {"x": {"source": "x.ply"}})
     out = tmp_path / "new" / "out"
@@ -256,3 +255,8 @@ def test_run_passes_own_meshes_and_objects_to_build(tmp_path, monkeypatch, capsy
                      "--out", str(tmp_path / "run")])
     assert code == 2 and "stopped after build" in capsys.readouterr().err
     assert seen["extra_meshes"] == [("ball", str(ball))] and seen["objects"] == ["ball"]
+
+
+def test_dataset_section_without_quality_records():
+    info = {"objects": {"statue": {"path": "reference/statue.ply"}}, "meshes": []}
+    assert "No quality records" in section(info, ["figures/contact_statue.png"])

@@ -11,6 +11,7 @@ from shape_grading import tables
 from shape_grading.correlation import benchmark
 from shape_grading.fileio import write_json
 from shape_grading.meshio import save_ply
+from shape_grading.quality import mesh_quality
 from shape_grading.report import LOOO_LABEL, report
 
 KINDS = ["impulse", "lowerResolution", "outlyingReconNoise", "poissonReconNoise", "smoothness",
@@ -28,7 +29,7 @@ def _dataset(root):
         ref = trimesh.creation.icosphere(1) if obj == "ball" else \
             trimesh.creation.box().subdivide()
         save_ply(ref, root / "reference" / f"{obj}.ply")
-        info["objects"][obj] = {"path": f"reference/{obj}.ply"}
+        info["objects"][obj] = {"path": f"reference/{obj}.ply", "quality": mesh_quality(ref)}
         for kind in KINDS:
             for level in range(1, 5):
                 mesh = ref.copy()
@@ -37,7 +38,8 @@ def _dataset(root):
                 name = f"{obj}_{kind}_{level}"
                 save_ply(mesh, root / "distorted" / f"{name}.ply")
                 info["meshes"].append({"name": name, "object": obj, "kind": kind,
-                                       "level": level, "path": f"distorted/{name}.ply"})
+                                       "level": level, "path": f"distorted/{name}.ply",
+                                       "quality": mesh_quality(mesh)})
     write_json(root / "dataset.json", info)
     return root
 
@@ -134,6 +136,14 @@ def test_report_tables_provenance_and_page(tiny, tmp_path):
     for name in ["average_srocc.png", "scatter_ball.png", "spectra_box.png", "contact_ball.png"]:
         assert (out / "figures" / name).stat().st_size > 1000
         assert f"figures/{name}" in page
+    # the Dataset section: quality table (references, then the worst per kind) and contact sheets
+    section = page[page.index("<h2>Dataset</h2>"):page.index("<h2>Per object</h2>")]
+    assert "<tr><th>ball</th><td>42</td><td>80</td><td>1</td><td>yes</td>" in section
+    assert "figures/contact_ball.png" in section and "figures/contact_box.png" in section
+    quality_csv = pd.read_csv(out / "dataset_quality.csv")
+    assert list(quality_csv["mesh"][:2]) == OBJECTS and len(quality_csv) == 2 + len(KINDS)
+    assert quality_csv.set_index("mesh").loc["ball", "min_angle_deg"] == pytest.approx(
+        np.degrees(trimesh.creation.icosphere(1).face_angles.min()))
     paired = pd.read_csv(out / "paired_tests.csv")
     assert len(paired) == 5 * 4  # every ordered pair of the 5 available metrics
     assert json.loads((out / "report.json").read_text())["counts"]["unavailable_metrics"] == \
