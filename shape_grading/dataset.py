@@ -5,10 +5,15 @@
     {"format": "shape-grading-dataset/1", "seed": int, "profile": str, "manifest": {...},
      "software": {...},
      "objects": {name: {"path": "reference/{name}.ply", "sha256": str,
-                        "vertices": int, "faces": int, ...}},
+                        "vertices": int, "faces": int, "quality": {...},
+                        "remesh": {"target", "vertices", "edge_length", "tries"} or null, ...}},
      "meshes": [{"name": "{object}_{kind}_{level}", "object": str, "kind": str, "level": int,
                  "params": {...}, "path": "distorted/{name}.ply", "vertices": int,
-                 "faces": int, "sha256": str, "noop": bool}, ...]}
+                 "faces": int, "sha256": str, "noop": bool, "quality": {...}}, ...],
+     "warnings": [str, ...]}
+
+``quality`` is the record of :func:`shape_grading.quality.mesh_quality`; ``warnings`` holds the
+accepted failed quality gates and the lowerResolution no-ops.
 """
 from __future__ import annotations
 
