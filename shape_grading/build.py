@@ -7,6 +7,10 @@ Determinism: the mesh ``{object}_{kind}_{level}`` draws from its own random stre
 the manifest seed and the sha256 of the mesh name (:func:`stream_seed`), so a mesh does not depend
 on which other meshes are built, in which order, or by how many processes.
 
+Quality (:mod:`shape_grading.quality`): every reference is prepared (optionally remeshed,
+:mod:`shape_grading.remesh`) and checked by the quality gates before anything is written, so a
+refused build leaves no folder; every mesh's quality record goes into ``dataset.json``.
+
 Resuming: each output carries a recipe key (sha256 of its inputs: parameters, reference hash,
 seed, software versions). Finished outputs are journaled in ``OUT/.build-journal.json`` as they
 complete; a rerun skips every output whose key and file hash still match and redoes the rest.
