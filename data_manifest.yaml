@@ -75,7 +75,7 @@ kinds:
 # faces (the previous recipe) the references had slivers: bone's smallest face was 2.7e-25 of the
 # mean and its cotan spectrum bound 1.1e13 (others 1.7-5.8e5), min angles 0-3 degrees; the cow had
 # a pinch vertex. Isotropically remeshed to ~3000 vertices (about the old 6000 faces) with a 90
-# degree feature angle and two passes: min angles 10-31 degrees, bounds 1.6-9.7e4.
+# degree feature angle and two passes: min angles 13-31 degrees, bounds 1.6-9.7e4 (docs/dataset-quality.md).
 objects:
   airplane: {source: "pymeshlab:airplane.obj", remesh: {vertices: 3000}}  # 10796 faces, closed
   bunny: {source: "pymeshlab:bunny.obj", remesh: {vertices: 3000}}        # 56172 faces, closed
@@ -95,7 +95,8 @@ profiles:
         bunny: {remesh: {vertices: 9000}}
         cow: {remesh: {vertices: 9000}}
         bone: {remesh: {vertices: 9000}}
-  quick:                        # two ~800-face objects for tests and CI, decimated (not remeshed)
+  quick:                        # two ~800-face objects for tests and CI; kept decimated (not
+                                # remeshed): test fixtures hold values computed on these meshes
     objects: [airplane, bone]
     overrides:
       objects:
