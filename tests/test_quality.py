@@ -41,12 +41,17 @@ def _sliver_sphere() -> trimesh.Trimesh:
     return trimesh.Trimesh(v, f, process=False)
 
 
-def _two_tets_on_one_edge() -> trimesh.Trimesh:
-    """Two closed tetrahedra sharing the edge 0-1: that edge is used by four faces."""
-    v = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, 0.3, 1], [0.5, -1, 0], [0.5, -0.3, -1.0]])
-    tet = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
-    second = np.array([[0, 1, 4], [0, 5, 1], [1, 5, 4], [0, 4, 5]])
-    return trimesh.Trimesh(v, np.vstack([tet, second]), process=False)
+def _two_spheres_on_one_edge() -> trimesh.Trimesh:
+    """An icosphere and its copy turned 180° about one of its edges, sharing that edge's two
+    vertices: the edge is used by four faces (closed, connected, not edge-manifold)."""
+    a = trimesh.creation.icosphere(subdivisions=3)
+    p, q = a.edges_unique[0]
+    turn = trimesh.transformations.rotation_matrix(np.pi, a.vertices[q] - a.vertices[p], a.vertices[p])
+    b = trimesh.transform_points(a.vertices, turn)
+    index = np.arange(len(a.vertices)) + len(a.vertices)
+    index[[p, q]] = [p, q]  # the copy's p and q are the original's
+    return trimesh.Trimesh(np.vstack([a.vertices, b]), np.vstack([a.faces, index[a.faces]]),
+                           process=False)
 
 
 def _failing(gate: str) -> trimesh.Trimesh:
@@ -60,7 +65,7 @@ def _failing(gate: str) -> trimesh.Trimesh:
     if gate == "degenerate":
         return _sliver_sphere()
     if gate == "manifold":
-        return _two_tets_on_one_edge()
+        return _two_spheres_on_one_edge()
     return ball  # "vertices": fails with the limit set to 100
 
 
@@ -194,14 +199,14 @@ def test_each_gate_refuses_a_mesh_made_to_fail_it(gate, tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_accept_lets_the_failed_gates_through_with_warnings(tmp_path, monkeypatch):
     monkeypatch.setenv(MAX_VERTICES_ENV, "100")
-    for gate in ("closed", "components", "degenerate"):
+    gates = ("closed", "manifold", "components", "degenerate")
+    for gate in gates:
         _failing(gate).export(tmp_path / f"{gate}.ply")
-    objects = {gate: {"source": f"{gate}.ply", "accept": [gate, "vertices"]}
-               for gate in ("closed", "components", "degenerate")}
+    objects = {gate: {"source": f"{gate}.ply", "accept": [gate, "vertices"]} for gate in gates}
     out = build_dataset(tmp_path / "out", manifest=_manifest(tmp_path, objects), profile="t",
                         progress=False)
     warnings = json.loads((out / "dataset.json").read_text())["warnings"]
-    for gate in ("closed", "components", "degenerate"):
+    for gate in gates:
         assert sum(w.startswith(f"{gate}: quality gate '{gate}' failed (accepted): ")
                    for w in warnings) == 1
         assert sum(w.startswith(f"{gate}: quality gate 'vertices' failed (accepted): ")
