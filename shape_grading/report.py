@@ -12,6 +12,7 @@ external weights file (trained elsewhere), else the row is reported unavailable.
 
 Outputs in ``OUT``: ``benchmark.csv`` (the tidy table, with an ``observers`` column),
 ``tables/{criterion}.md|.tex|.csv``, ``kinds.csv`` (per-kind breakdown), ``paired_tests.csv``,
+``dataset_quality.csv`` (the mesh-quality table of :mod:`shape_grading.quality`),
 ``figures/*.png`` with an ``.svg`` twin of each, ``report.json`` (counts and settings) and
 ``index.html`` (every image with alt text, linked to its SVG). When any score
 came from simulated observers every table and the page say so at the top.
@@ -30,7 +31,7 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from . import figures, tables
+from . import figures, quality, tables
 from .correlation import (CRITERIA, Benchmark, read_human_scores, read_measure_table,
                           recorded_directions, scored_objects)
 from .dataset import Dataset
@@ -157,6 +158,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     kinds = bench.kind_breakdown()
     write_text(out / "kinds.csv", kinds.assign(observers=note or "human").to_csv(
         index=False, float_format="%.6f"))
+    write_text(out / "dataset_quality.csv", quality.table(ds.info).to_csv(index=False))
     paired = _paired_tests(bench, tidy)
     write_text(out / "paired_tests.csv", paired.assign(observers=note or "human").to_csv(
         index=False, float_format="%.6f"))
@@ -314,6 +316,9 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
             p = (fold.get("heldout_saucd") or {}).get("srocc")
             parts.append(f"<tr><th>{escape(obj)}</th><td>{_fmt(w)}</td><td>{_fmt(p)}</td></tr>")
         parts.append("</table>")
+    parts.append(quality.section(ds.info, [
+        _img(f"contact_{obj}", f"{obj}: the reference and its distorted meshes, one row per "
+             "distortion kind, levels 1 to 4") for obj in ds.objects] if contact_sheets else []))
     parts.append("<h2>Per object</h2>" if draw else "")
     for obj in _drawn(ds, counts["objects_without_scores"]) if draw else []:
         parts.append(f"<h3>{escape(obj)}</h3>"
@@ -321,9 +326,6 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
                             "score, one panel per metric, coloured by distortion kind")
                      + _img(f"spectra_{obj}", f"{obj}: normalized spectrum of the reference "
                             "against one mesh of each distortion kind at level 2"))
-        if contact_sheets:
-            parts.append(_img(f"contact_{obj}", f"{obj}: the reference and its distorted "
-                              "meshes, one row per distortion kind, levels 1 to 4"))
     if summary["figure_problems"]:
         parts.append("<p class=small>Figures not drawn: "
                      + escape("; ".join(summary["figure_problems"])) + "</p>")

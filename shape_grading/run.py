@@ -37,7 +37,8 @@ STATE_FILE = "run-state.json"
 MEASURE_TABLE = Path("measure", "metrics.csv")  # under OUT
 SOURCE_FILE = "source.json"  # which judgment database state the scores were computed from
 PROFILES = {"quick": {"subjects": 4, "bootstrap": 200},
-            "default": {"subjects": 12, "bootstrap": 1000}}
+            "default": {"subjects": 12, "bootstrap": 1000},
+            "paper": {"subjects": 12, "bootstrap": 1000}}
 
 
 def measure_table_for(dataset) -> Path:
@@ -156,8 +157,12 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
 def run(profile: str = "default", dataset=None, out=None, jobs: int | None = None,
         subjects: int | None = None, oracle: str = "levels", noise: float = 0.5, seed: int = 0,
         bootstrap: int | None = None, epsilon: float = DEFAULT_EPSILON,
-        progress: bool = True, say=None, allow_missing: bool = False) -> Path:
-    """The whole pipeline; returns the report's ``index.html`` (``allow_missing``: see report)."""
+        progress: bool = True, say=None, objects=None, extra_meshes=None,
+        allow_missing: bool = False) -> Path:
+    """The whole pipeline; returns the report's ``index.html``.
+
+    ``objects`` and ``extra_meshes`` (own meshes, name → path) select what is built, as in
+    :func:`shape_grading.build.build_dataset`; ``allow_missing``: see report."""
     from .build import build_dataset
     from .measure import measure
     from .report import report
@@ -177,7 +182,8 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
     if dataset is None:
         say(f"build: profile {profile} -> {out / 'dataset'}")
         ds_dir = Path(build_dataset(out / "dataset", profile=profile, jobs=jobs or 1,
-                                    progress=progress))
+                                    progress=progress, objects=objects,
+                                    extra_meshes=extra_meshes))
     else:
         ds_dir = Path(dataset)
     Dataset(ds_dir)  # clear error when the folder is not a dataset
@@ -237,8 +243,11 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
 
 
 def add_arguments(parser) -> None:
+    from .build import add_selection_arguments
+
     parser.add_argument("--profile", default="default", choices=list(PROFILES),
                         help="dataset profile to build and its defaults (default: default)")
+    add_selection_arguments(parser)
     parser.add_argument("--dataset", help="use this dataset folder instead of building one "
                         "(e.g. from import-official)")
     parser.add_argument("--out", help="output folder (default out/PROFILE)")
@@ -260,9 +269,14 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    from .build import selection
+
+    if args.dataset and (args.mesh or args.objects):
+        raise ShapeGradingError("--mesh and --objects choose what is built; they cannot be "
+                                "combined with --dataset")
     index = run(args.profile, args.dataset, args.out, args.jobs, args.subjects, args.oracle,
                 args.noise, args.seed, args.bootstrap, args.epsilon,
-                allow_missing=args.allow_missing)
+                allow_missing=args.allow_missing, **selection(args))
     print(f"report: {index}")
     print((index.parent / "tables" / "srocc.md").read_text(), end="")
     return 0
