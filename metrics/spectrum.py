@@ -41,9 +41,17 @@ SECONDS_PER_CUBED_VERTEX = 1.3e-10
 # Relative shift making T + sI numerically definite for the Cholesky factorization; eigenvalue
 # errors stay O(eps·‖T‖) and a smaller shift keeps the small eigenvectors sharper.
 _CHOLESKY_SHIFT = 1e-9
-# Relative eigenvalue gap below which eigenpairs count as one degenerate eigenspace: far above the
-# solver's round-off (~1e-14·max λ), far below the spacing of distinct eigenvalues of real meshes.
-DEGENERATE_GAP = 1e-10
+# Neighbouring eigenvalues count as one degenerate eigenspace when their gap is at most
+# max(DEGENERATE_ABSOLUTE·max λ, DEGENERATE_RELATIVE·λ) (eigenspace_clusters). Measured with this
+# engine (docs/saucd-conventions.md): exact multiplicities of symmetric meshes (icospheres of 642
+# and 2562 vertices, a subdivided cube, congruent floating spheres; any vertex order) split by at
+# most 232·ε·λ relative to their own size, and by at most 1.2·ε·max λ in the null space; distinct
+# eigenvalues of real meshes are ≥ 13·ε·max λ apart even on the default bone, whose one sliver face
+# makes max λ = 8.2e12 (its smallest gap, 0.023, is resolved: the amplitudes there do not move
+# when the vertices are renumbered).
+_EPS = float(np.finfo(np.float64).eps)
+DEGENERATE_RELATIVE = 4096 * _EPS      # ≈ 9.1e-13, 17× the largest relative split measured
+DEGENERATE_ABSOLUTE = 8 * _EPS         # ≈ 1.8e-15, 6× the largest null-space split measured
 
 
 # Conditioning warnings (issue 10): a face this much smaller than the mean face, or a largest
@@ -150,12 +158,17 @@ def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = N
 
 
 def eigenspace_clusters(eigenvalues: np.ndarray) -> np.ndarray:
-    """Cluster label (0, 1, ...) per eigenvalue (ascending): equal labels mark eigenvalues that
-    count as one degenerate eigenspace (neighbours closer than DEGENERATE_GAP·max λ)."""
-    if len(eigenvalues) < 2:
-        return np.zeros(len(eigenvalues), dtype=np.int64)
-    gap = DEGENERATE_GAP * max(float(eigenvalues[-1]), np.finfo(float).tiny)
-    return np.concatenate([[0], np.cumsum(np.diff(eigenvalues) > gap)])
+    """Cluster label (0, 1, ...) per eigenvalue (ascending, ≥ 0, of the matrix the solver saw):
+    equal labels mark eigenvalues that count as one degenerate eigenspace, i.e. neighbours whose
+    gap is at most max(DEGENERATE_ABSOLUTE·max λ, DEGENERATE_RELATIVE·λ): equal to within the
+    dense solver's round-off relative to their own size, plus an absolute floor of a few ε·‖L‖
+    for eigenvalues at zero. One huge eigenvalue (a sliver face) no longer merges the spectrum."""
+    values = np.asarray(eigenvalues, dtype=np.float64)
+    if len(values) < 2:
+        return np.zeros(len(values), dtype=np.int64)
+    floor = DEGENERATE_ABSOLUTE * max(float(np.abs(values).max()), np.finfo(float).tiny)
+    tolerance = np.maximum(floor, DEGENERATE_RELATIVE * np.abs(values[1:]))
+    return np.concatenate([[0], np.cumsum(np.diff(values) > tolerance)])
 
 
 def eigenspace_amplitudes(eigenvalues: np.ndarray, projections: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from .spectrum import Conditioning, Spectrum, check_size, compute_spectrum
 
 CACHE_ENV = "SHAPE_GRADING_CACHE"
 # Bump when the spectrum definition or engine changes in a way that alters stored values.
-CACHE_VERSION = "saucd-spectrum-v4"   # v4: face clean-up, conditioning diagnostics
+CACHE_VERSION = "saucd-spectrum-v5"   # v5: degenerate eigenspaces relative to their own size
 _MEMORY_ENTRIES = 256
 
 

@@ -205,3 +205,38 @@ def test_vertex_limit_from_argument_and_environment(monkeypatch):
 def test_unknown_operator_is_rejected():
     with pytest.raises(ValueError, match="operator"):
         spectrum(trimesh.creation.icosphere(subdivisions=1), "spectral")
+
+
+def with_sliver_flap(mesh: trimesh.Trimesh, height: float = 1e-12) -> trimesh.Trimesh:
+    """The mesh plus one vertex a relative ``height`` off the midpoint of an edge, joined to that
+    edge by a single sliver face (area ratio ~1e-12): max λ jumps to ~4e11 (issue 10's bone)."""
+    a, b = mesh.faces[0, :2]
+    v = mesh.vertices
+    tip = 0.5 * (v[a] + v[b]) + height * np.linalg.norm(v[a] - v[b]) * mesh.face_normals[0]
+    return trimesh.Trimesh(np.vstack([v, tip]), np.vstack([mesh.faces, [[a, b, len(v)]]]),
+                           process=False)
+
+
+def test_a_sliver_face_does_not_merge_distinct_eigenvalues():
+    """Issue 10: the old rule (gap ≤ 1e-10·max λ) put 127 of these 301 eigenvalues in one cluster
+    and flattened their amplitudes. The bunny has no symmetry, so every eigenvalue is simple: each
+    amplitude must be its own eigenvector's, as dense eigh computes it."""
+    mesh = with_sliver_flap(bunny(300))
+    values, amplitudes = dense_spectrum(mesh, "cotan")
+    assert values.max() > 1e8 * np.median(values)            # really ill-conditioned
+    old = np.concatenate([[0], np.cumsum(np.diff(values) > 1e-10 * values.max())])
+    assert np.bincount(old).max() > 100                      # the bug's grouping
+    fast = spectrum(mesh)
+    assert np.array_equal(engine.eigenspace_clusters(fast.eigenvalues), np.arange(len(values)))
+    total = np.linalg.norm(mesh.vertices - mesh.vertices.mean(axis=0))
+    assert np.abs(fast.amplitudes - amplitudes).max() <= 1e-5 * total
+    assert np.abs(fast.eigenvalues - values).max() <= 1e-13 * values.max()
+
+
+def test_eigenspace_clusters_are_relative_to_their_own_size():
+    eps = np.finfo(float).eps
+    values = np.array([0.0, 1e-12, 1.0, 1.0 + 100 * eps, 1.0 + 1e-9, 1e5, 1e5 * (1 + 100 * eps)])
+    # zero and its round-off neighbour (≤ 8ε·max λ); an exact pair split by 100ε; a distinct value
+    # 1e-9 above, although below the old 1e-10·max λ = 1e-5; the top pair split by 100ε of its size.
+    assert engine.eigenspace_clusters(values).tolist() == [0, 0, 1, 1, 2, 3, 3]
+    assert engine.eigenspace_clusters(np.array([5.0])).tolist() == [0]
