@@ -11,7 +11,7 @@ import pytest
 import trimesh
 
 from metrics import laplacian
-from metrics.laplacian import corner_cotangents, cotan_edge_weights, mixed_areas
+from metrics.laplacian import clean_faces, corner_cotangents, cotan_edge_weights, mixed_areas
 
 SAMPLES = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes"
 S3 = np.sqrt(3.0)
@@ -220,3 +220,25 @@ def test_bad_input_is_rejected():
         laplacian((v[:, :2], f))
     with pytest.raises(ValueError, match="non-finite"):
         laplacian((np.where(v == v.max(), np.inf, v), f))
+
+
+def test_clean_faces_drops_exactly_repeats_and_faces_with_a_repeated_vertex():
+    faces = np.array([[0, 1, 2], [2, 3, 0], [2, 1, 0], [1, 2, 0], [4, 4, 5], [5, 6, 5], [7, 7, 7],
+                      [0, 2, 3], [3, 4, 5]])
+    kept, dropped = clean_faces(faces)
+    # [2,1,0] and [1,2,0] repeat [0,1,2] (any order), [0,2,3] repeats [2,3,0]; three use a vertex
+    # twice; the first occurrences keep their order and orientation.
+    assert kept.tolist() == [[0, 1, 2], [2, 3, 0], [3, 4, 5]]
+    assert dropped == 6
+    assert clean_faces(np.zeros((0, 3), dtype=int))[1] == 0
+
+
+def test_every_operator_ignores_dropped_faces_and_keeps_every_vertex():
+    mesh = trimesh.creation.icosphere(subdivisions=1)
+    isolated = np.vstack([mesh.vertices, [[5.0, 5.0, 5.0]]])                # an unused vertex
+    noisy = np.vstack([mesh.faces, mesh.faces[:3, ::-1], [[0, 0, 1], [2, 3, 3]]])
+    for operator in ("cotan", "topology"):
+        clean = laplacian((isolated, mesh.faces), operator)
+        dirty = laplacian((isolated, noisy), operator)
+        assert dirty.shape == (len(isolated), len(isolated))
+        assert abs(dirty - clean).max() == 0
