@@ -4,22 +4,40 @@ All steps act on ``Spectrum`` objects (metrics.spectrum) and are vectorized over
 grid segments. Frequencies after normalization (λ') are dimensionless. SAUCD ∈ [0, 2] (both
 curves have unit area), except for the sliver the discretization adds where a curve drops
 linearly from its last amplitude to 0 at the next grid point beyond its range.
+
+Spectra of the authors' convention (``Spectrum.convention == "authors"``) go through the same
+steps with their differences: their cut is at the start of their ordering (the highest
+frequencies), their weights are piecewise-constant bins (metrics.authors.bin_masses) and the
+result is clamped to [0, 2]. ``prune`` and ``lowest`` are this project's robust variants, not the
+paper's: the paper prunes ``prune=0.001``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from . import authors
 from .spectrum import Spectrum, spectrum
 from .weights import KNOTS, N_KNOTS, validate_weights
 
-PRUNE_PER_VERTICES = 1000      # drop ⌊N/1000⌋ = ⌊0.001·N⌋ largest eigenpairs (SPEC §4.5)
+PAPER_PRUNE = 0.001      # drop int(0.001·N) highest-frequency eigenpairs (SPEC §4.5, their cut)
 
 
-def pruned(spec: Spectrum) -> tuple[np.ndarray, np.ndarray]:
-    """(λ, F) without the ⌊0.001·N⌋ eigenpairs of largest λ."""
-    keep = len(spec.eigenvalues) - len(spec.eigenvalues) // PRUNE_PER_VERTICES
-    return spec.eigenvalues[:keep], spec.amplitudes[:keep]
+def pruned(spec: Spectrum, prune: float = PAPER_PRUNE, lowest: int | None = None
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """(λ, F) without the int(prune·N) highest-frequency eigenpairs (the largest λ; for the
+    authors' convention the first of their ordering); with ``lowest=K``, at most the K
+    lowest-frequency eigenpairs that remain."""
+    if not 0 <= prune < 1:
+        raise ValueError(f"prune must be a fraction in [0, 1), got {prune}")
+    if lowest is not None and (isinstance(lowest, bool) or int(lowest) != lowest or lowest < 2):
+        raise ValueError(f"lowest must be an integer ≥ 2, got {lowest!r}")
+    n = len(spec.eigenvalues)
+    keep = n - int(prune * n)
+    if lowest is not None:
+        keep = min(keep, int(lowest))
+    kept = slice(n - keep, n) if spec.convention == "authors" else slice(0, keep)
+    return spec.eigenvalues[kept], spec.amplitudes[kept]
 
 
 def normalized(eigenvalues: np.ndarray, amplitudes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -30,12 +48,14 @@ def normalized(eigenvalues: np.ndarray, amplitudes: np.ndarray) -> tuple[np.ndar
     return eigenvalues / area**2, amplitudes * area
 
 
-def normalized_spectrum(spec: Spectrum) -> tuple[np.ndarray, np.ndarray]:
+def normalized_spectrum(spec: Spectrum, prune: float = PAPER_PRUNE, lowest: int | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Pruned, then normalized (λ', F') of a spectrum (SPEC §4.5–4.6)."""
-    return normalized(*pruned(spec))
+    return normalized(*pruned(spec, prune, lowest))
 
 
-def difference_on_grid(test: Spectrum, reference: Spectrum) -> tuple[np.ndarray, np.ndarray]:
+def difference_on_grid(test: Spectrum, reference: Spectrum, prune: float = PAPER_PRUNE,
+                       lowest: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Merged sorted grid of both λ' sets and H = F̂' − F'_gt on it (SPEC §4.7).
 
     Each spectrum is linearly interpolated inside its own range and 0 outside; at its own grid
@@ -43,8 +63,11 @@ def difference_on_grid(test: Spectrum, reference: Spectrum) -> tuple[np.ndarray,
     curve, e.g. several exact zeros) are matched by their order of occurrence, so identical
     spectra give H = 0 everywhere and swapping the spectra only flips the sign of H.
     """
-    lam_t, amp_t = normalized_spectrum(test)
-    lam_r, amp_r = normalized_spectrum(reference)
+    if test.convention != reference.convention:
+        raise ValueError(f"cannot compare a {test.convention!r} spectrum with a "
+                         f"{reference.convention!r} one")
+    lam_t, amp_t = normalized_spectrum(test, prune, lowest)
+    lam_r, amp_r = normalized_spectrum(reference, prune, lowest)
     merged = np.concatenate([lam_t, lam_r])
     occurrence = np.concatenate([_occurrence(lam_t), _occurrence(lam_r)])
     source = np.repeat([0, 1], [len(lam_t), len(lam_r)])
@@ -86,12 +109,16 @@ def segment_areas(grid: np.ndarray, difference: np.ndarray) -> np.ndarray:
     return np.where(same_sign, trapezoid, triangles)
 
 
-def knot_masses(test: Spectrum, reference: Spectrum) -> np.ndarray:
+def knot_masses(test: Spectrum, reference: Spectrum, prune: float = PAPER_PRUNE,
+                lowest: int | None = None) -> np.ndarray:
     """B_k (k = 0..19): segment areas shared among knots by the hat function of each knot at the
     segment's right end (w(λ) linear between knots, constant beyond), so that the weighted SAUCD
-    is ``knot_masses(test, reference) @ weights``."""
-    grid, difference = difference_on_grid(test, reference)
+    is ``knot_masses(test, reference) @ weights``. For the authors' convention, the areas of their
+    20 bins (metrics.authors.bin_masses; their score is these @ |w|, clamped to [0, 2])."""
+    grid, difference = difference_on_grid(test, reference, prune, lowest)
     areas = segment_areas(grid, difference)
+    if test.convention == "authors":
+        return authors.bin_masses(grid, areas)
     step = KNOTS[1] - KNOTS[0]
     position = np.clip(grid[1:], KNOTS[0], KNOTS[-1]) / step     # in knot units, 0..19
     lower = np.minimum(np.floor(position).astype(np.int64), N_KNOTS - 2)
@@ -100,17 +127,23 @@ def knot_masses(test: Spectrum, reference: Spectrum) -> np.ndarray:
             + np.bincount(lower + 1, weights=areas * upper_share, minlength=N_KNOTS))
 
 
-def saucd_from_spectra(test: Spectrum, reference: Spectrum, weights=None) -> float:
-    """SAUCD between two spectra; with ``weights`` (20 non-negative numbers at KNOTS), the
-    human-adjusted SAUCD Σ_k w_k·B_k."""
+def saucd_from_spectra(test: Spectrum, reference: Spectrum, weights=None,
+                       prune: float = PAPER_PRUNE, lowest: int | None = None) -> float:
+    """SAUCD between two spectra; with ``weights`` (20 non-negative numbers), the human-adjusted
+    SAUCD Σ_k w_k·B_k (knots of SPEC §4.8, or the authors' bins). The authors' convention clamps
+    the result to [0, 2] (their step 11)."""
     if weights is None:
-        return float(segment_areas(*difference_on_grid(test, reference)).sum())
-    return float(knot_masses(test, reference) @ validate_weights(weights))
+        score = float(segment_areas(*difference_on_grid(test, reference, prune, lowest)).sum())
+    else:
+        score = float(knot_masses(test, reference, prune, lowest) @ validate_weights(weights))
+    return min(max(score, 0.0), 2.0) if test.convention == "authors" else score
 
 
 def saucd(test_mesh, reference_mesh, weights=None, operator: str = "cotan", cache_dir=None,
-          max_vertices: int | None = None) -> float:
-    """SAUCD between two meshes (lower is more similar), see saucd_from_spectra."""
-    test = spectrum(test_mesh, operator, cache_dir=cache_dir, max_vertices=max_vertices)
-    reference = spectrum(reference_mesh, operator, cache_dir=cache_dir, max_vertices=max_vertices)
-    return saucd_from_spectra(test, reference, weights)
+          max_vertices: int | None = None, convention: str = "saucd",
+          prune: float = PAPER_PRUNE, lowest: int | None = None) -> float:
+    """SAUCD between two meshes (lower is more similar), see saucd_from_spectra; ``convention``
+    is ``"saucd"`` (SPEC §4) or ``"authors"`` (their published code, float64)."""
+    test, reference = (spectrum(mesh, operator, cache_dir=cache_dir, max_vertices=max_vertices,
+                                convention=convention) for mesh in (test_mesh, reference_mesh))
+    return saucd_from_spectra(test, reference, weights, prune, lowest)

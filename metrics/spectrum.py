@@ -30,9 +30,11 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.linalg import cython_lapack, lapack
 
-from .laplacian import clean_faces, face_areas, laplacian
+from . import authors
+from .laplacian import OPERATORS, clean_faces, face_areas, laplacian
 from .meshdata import mesh_arrays
 
+CONVENTIONS = ("saucd", "authors")   # SPEC §4, and the authors' published code (metrics.authors)
 DEFAULT_MAX_VERTICES = 20_000
 MAX_VERTICES_ENV = "SHAPE_GRADING_MAX_VERTICES"
 # Measured wall time of spectrum() divided by N³ (N = 4000 bunny, one busy core): see
@@ -64,7 +66,7 @@ WARN_EIGENVALUE_RATIO = 1e4
 class Conditioning:
     """How well posed a spectrum is. ``faces_dropped``: faces removed by ``clean_faces``;
     ``min_face_area_ratio``: smallest face area over the mean face area (after clean-up);
-    ``eigenvalue_ratio``: largest eigenvalue over the median eigenvalue (inf if the median is 0).
+    ``eigenvalue_ratio``: largest |eigenvalue| over the median |eigenvalue| (inf if that is 0).
     """
 
     faces_dropped: int
@@ -73,8 +75,9 @@ class Conditioning:
 
     @classmethod
     def of(cls, faces_dropped: int, min_face_area_ratio: float, eigenvalues: np.ndarray):
-        median = float(np.median(eigenvalues)) if len(eigenvalues) else 0.0
-        ratio = float(eigenvalues[-1]) / median if median > 0 else float("inf")
+        magnitudes = np.abs(eigenvalues)
+        median = float(np.median(magnitudes)) if len(magnitudes) else 0.0
+        ratio = float(magnitudes.max()) / median if median > 0 else float("inf")
         return cls(int(faces_dropped), float(min_face_area_ratio), ratio)
 
     @property
@@ -94,15 +97,18 @@ class Conditioning:
 class Spectrum:
     """Spectrum of a mesh before pruning and normalization.
 
-    ``eigenvalues``: all N eigenvalues of the Laplacian, ascending, ≥ 0 (1/units² for the cotan
-    operator, dimensionless for the topology operator). ``amplitudes``: F_k = ‖u_kᵀ X‖₂ ≥ 0 with
-    X the centred vertex coordinates (units of the mesh), one per eigenvalue. ``conditioning``:
-    diagnostics of the mesh and spectrum (None for a spectrum given by hand).
+    ``eigenvalues``: all N eigenvalues of the Laplacian, ascending (1/units² for the cotan
+    operator, dimensionless for the topology operator). ``amplitudes``: F_k = ‖u_kᵀ X‖₂ ≥ 0, one
+    per eigenvalue. ``conditioning``: diagnostics of the mesh and spectrum (None for a spectrum
+    given by hand). ``convention``: ``"saucd"`` (SPEC §4: λ ≥ 0, X the centred coordinates, high
+    frequencies last) or ``"authors"`` (their operators, λ ≤ 0 for cotan and indefinite for
+    topology, X the raw coordinates, high frequencies first).
     """
 
     eigenvalues: np.ndarray
     amplitudes: np.ndarray
     conditioning: Conditioning | None = None
+    convention: str = "saucd"
 
     def __post_init__(self):
         for name in ("eigenvalues", "amplitudes"):      # private read-only copies: safe to cache
@@ -111,6 +117,8 @@ class Spectrum:
             object.__setattr__(self, name, values)
         if self.eigenvalues.shape != self.amplitudes.shape or self.eigenvalues.ndim != 1:
             raise ValueError("eigenvalues and amplitudes must be 1-D arrays of the same length")
+        if self.convention not in CONVENTIONS:
+            raise ValueError(f"unknown SAUCD convention {self.convention!r}; expected one of {CONVENTIONS}")
 
 
 class MeshTooLarge(ValueError):
@@ -144,17 +152,44 @@ def check_size(n_vertices: int, max_vertices: int | None = None) -> None:
         f"variable {MAX_VERTICES_ENV}")
 
 
-def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = None) -> Spectrum:
-    """Spectrum of a mesh (SPEC §4.4), computed without any cache."""
+def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = None,
+                     convention: str = "saucd") -> Spectrum:
+    """Spectrum of a mesh, computed without any cache: SPEC §4.4 (``convention="saucd"``) or the
+    authors' steps 1–6 in float64 (``"authors"``, see metrics.authors)."""
+    if operator not in OPERATORS:
+        raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")
+    if convention not in CONVENTIONS:
+        raise ValueError(f"unknown SAUCD convention {convention!r}; expected one of {CONVENTIONS}")
     vertices, faces = mesh_arrays(mesh)
     check_size(len(vertices), max_vertices)
-    faces, dropped = clean_faces(faces)
-    signal = vertices - vertices.mean(axis=0)
-    eigenvalues, projections = eigen_projections(laplacian((vertices, faces), operator), signal)
+    if convention == "saucd":
+        faces, dropped = clean_faces(faces)
+        eigenvalues, projections = eigen_projections(
+            laplacian((vertices, faces), operator), vertices - vertices.mean(axis=0))
+        amplitudes = eigenspace_amplitudes(eigenvalues, projections)
+    else:
+        faces, dropped = authors.clean_faces(vertices, faces)
+        eigenvalues, amplitudes = _indefinite_spectrum(authors.laplacian(vertices, faces, operator),
+                                                       vertices)
     areas = face_areas(vertices, faces)
     area_ratio = float(areas.min() / areas.mean()) if len(areas) and areas.mean() > 0 else 0.0
-    return Spectrum(eigenvalues, eigenspace_amplitudes(eigenvalues, projections),
-                    Conditioning.of(dropped, area_ratio, eigenvalues))
+    return Spectrum(eigenvalues, amplitudes, Conditioning.of(dropped, area_ratio, eigenvalues),
+                    convention)
+
+
+def _indefinite_spectrum(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) and eigenspace amplitudes of any symmetric sparse matrix with the
+    exact PSD engine: it solves M = sI − matrix, s ≥ λ_max by Gershgorin (s = 0 for a negative
+    semidefinite Laplacian), so λ = s − μ; degenerate eigenspaces are grouped on μ, the spectrum
+    the solver saw."""
+    matrix = sp.csr_matrix(matrix)
+    diagonal = matrix.diagonal()
+    rows = np.asarray(abs(matrix).sum(axis=1)).ravel() - np.abs(diagonal) + diagonal
+    shift = max(float(rows.max()) if len(rows) else 0.0, 0.0)
+    shifted = (sp.identity(matrix.shape[0], format="csr") * shift - matrix).tocsr()
+    values, projections = eigen_projections(shifted, signal)
+    amplitudes = eigenspace_amplitudes(values, projections)
+    return (shift - values)[::-1], amplitudes[::-1]
 
 
 def eigenspace_clusters(eigenvalues: np.ndarray) -> np.ndarray:
@@ -187,8 +222,10 @@ def eigenspace_amplitudes(eigenvalues: np.ndarray, projections: np.ndarray) -> n
     return np.sqrt(energy / size)[cluster]
 
 
-def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | None = None) -> Spectrum:
-    """Spectrum of a mesh (SPEC §4.4), through the on-disk cache when one is configured.
+def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | None = None,
+             convention: str = "saucd") -> Spectrum:
+    """Spectrum of a mesh (SPEC §4.4, or the authors' convention), through the on-disk cache when
+    one is configured.
 
     Cache folder: ``cache_dir``, else env SHAPE_GRADING_CACHE, else no cache.
     Vertex limit: ``max_vertices``, else env SHAPE_GRADING_MAX_VERTICES, else 20,000.
@@ -197,8 +234,8 @@ def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | 
 
     cache = shared_cache(cache_dir)
     if cache is None:
-        return compute_spectrum(mesh, operator, max_vertices)
-    return cache.get_or_compute(mesh, operator, max_vertices)
+        return compute_spectrum(mesh, operator, max_vertices, convention)
+    return cache.get_or_compute(mesh, operator, max_vertices, convention)
 
 
 def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -228,7 +265,7 @@ def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[n
     n = matrix.shape[0]
     signal = np.asfortranarray(signal, dtype=np.float64)
     if n == 1:
-        return np.zeros(1), signal.copy()
+        return np.maximum(matrix.toarray()[0], 0.0), signal.copy()
     dense = matrix.toarray().T          # symmetric, so the transposed view is Fortran-ordered
     diagonal, offdiagonal, rotated = _tridiagonalize(dense, signal)
     del dense                           # the N×N array is no longer needed

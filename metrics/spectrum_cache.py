@@ -2,7 +2,7 @@
 
 Entry: ``{cache_dir}/{key}.npz`` with arrays ``eigenvalues`` and ``amplitudes`` and the scalars
 ``faces_dropped`` and ``min_face_area_ratio`` of its ``Conditioning``; ``key`` is the
-sha256 of a version tag, the operator, the array shapes, the vertex bytes (float64, C order) and
+sha256 of a version tag, the operator, the convention (``saucd`` or ``authors``), the array shapes, the vertex bytes (float64, C order) and
 the face bytes (int64, C order). Entries are written atomically (temporary file + rename), so a
 reader never sees half a file; an unreadable or inconsistent entry is recomputed and replaced.
 """
@@ -19,17 +19,18 @@ import numpy as np
 
 from .laplacian import OPERATORS
 from .meshdata import mesh_arrays, mesh_digest
-from .spectrum import Conditioning, Spectrum, check_size, compute_spectrum
+from .spectrum import CONVENTIONS, Conditioning, Spectrum, check_size, compute_spectrum
 
 CACHE_ENV = "SHAPE_GRADING_CACHE"
 # Bump when the spectrum definition or engine changes in a way that alters stored values.
-CACHE_VERSION = "saucd-spectrum-v5"   # v5: degenerate eigenspaces relative to their own size
+CACHE_VERSION = "saucd-spectrum-v5"   # v5: eigenspaces relative to their size, conventions
 _MEMORY_ENTRIES = 256
 
 
-def spectrum_key(vertices: np.ndarray, faces: np.ndarray, operator: str) -> str:
-    """Hex sha256 identifying (cache version, operator, mesh content)."""
-    digest = hashlib.sha256(f"{CACHE_VERSION}\0{operator}\0".encode())
+def spectrum_key(vertices: np.ndarray, faces: np.ndarray, operator: str,
+                 convention: str = "saucd") -> str:
+    """Hex sha256 identifying (cache version, operator, convention, mesh content)."""
+    digest = hashlib.sha256(f"{CACHE_VERSION}\0{operator}\0{convention}\0".encode())
     digest.update(mesh_digest((vertices, faces)))
     return digest.hexdigest()
 
@@ -51,21 +52,25 @@ class SpectrumCache:
     def path_for(self, key: str) -> Path:
         return self.cache_dir / f"{key}.npz"
 
-    def get_or_compute(self, mesh, operator: str = "cotan", max_vertices: int | None = None) -> Spectrum:
-        """The spectrum of ``mesh`` for ``operator``, computed at most once per content."""
+    def get_or_compute(self, mesh, operator: str = "cotan", max_vertices: int | None = None,
+                       convention: str = "saucd") -> Spectrum:
+        """The spectrum of ``mesh`` for ``operator`` and ``convention``, computed at most once
+        per content."""
         if operator not in OPERATORS:
             raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")
+        if convention not in CONVENTIONS:
+            raise ValueError(f"unknown SAUCD convention {convention!r}; expected one of {CONVENTIONS}")
         vertices, faces = mesh_arrays(mesh)
         check_size(len(vertices), max_vertices)
-        key = spectrum_key(vertices, faces, operator)
+        key = spectrum_key(vertices, faces, operator, convention)
         found = self._memory.get(key)
         if found is None and self.cache_dir is not None:
-            found = self._load(key, len(vertices))
+            found = self._load(key, len(vertices), convention)
         if found is not None:
             self.hits += 1
         else:
             self.misses += 1
-            found = compute_spectrum((vertices, faces), operator, max_vertices)
+            found = compute_spectrum((vertices, faces), operator, max_vertices, convention)
             if self.cache_dir is not None:
                 self._store(key, found)
         self._remember(key, found)
@@ -77,7 +82,7 @@ class SpectrumCache:
         while len(self._memory) > _MEMORY_ENTRIES:
             self._memory.popitem(last=False)
 
-    def _load(self, key: str, n_vertices: int) -> Spectrum | None:
+    def _load(self, key: str, n_vertices: int, convention: str) -> Spectrum | None:
         """The stored spectrum, or None if absent; a bad entry counts as corrupt."""
         path = self.path_for(key)
         if not path.exists():
@@ -88,12 +93,12 @@ class SpectrumCache:
                 amplitudes = np.array(stored["amplitudes"], dtype=np.float64)
                 faces_dropped = int(stored["faces_dropped"])
                 min_face_area_ratio = float(stored["min_face_area_ratio"])
-            _validate(eigenvalues, amplitudes, n_vertices)
+            _validate(eigenvalues, amplitudes, n_vertices, convention)
         except Exception:  # noqa: BLE001 - any unreadable or inconsistent file is recomputed
             self.corrupt += 1
             return None
         return Spectrum(eigenvalues, amplitudes,
-                        Conditioning.of(faces_dropped, min_face_area_ratio, eigenvalues))
+                        Conditioning.of(faces_dropped, min_face_area_ratio, eigenvalues), convention)
 
     def _store(self, key: str, value: Spectrum) -> None:
         """Write the entry atomically: a temporary file in the same folder, then rename."""
@@ -113,13 +118,15 @@ class SpectrumCache:
             raise
 
 
-def _validate(eigenvalues: np.ndarray, amplitudes: np.ndarray, n_vertices: int) -> None:
+def _validate(eigenvalues: np.ndarray, amplitudes: np.ndarray, n_vertices: int,
+              convention: str) -> None:
     """Raise ValueError unless the arrays form a plausible spectrum of n_vertices vertices."""
     if eigenvalues.shape != (n_vertices,) or amplitudes.shape != (n_vertices,):
         raise ValueError("wrong length")
     if not (np.isfinite(eigenvalues).all() and np.isfinite(amplitudes).all()):
         raise ValueError("non-finite values")
-    if (eigenvalues < 0).any() or (amplitudes < 0).any() or (np.diff(eigenvalues) < 0).any():
+    negative = convention == "saucd" and (eigenvalues < 0).any()    # the authors' are ≤ 0
+    if negative or (amplitudes < 0).any() or (np.diff(eigenvalues) < 0).any():
         raise ValueError("negative or unsorted values")
 
 
