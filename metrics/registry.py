@@ -31,6 +31,7 @@ class Metric:
     description: str
     function: Callable[..., float]
     options: tuple[str, ...]
+    spectrum: tuple[str, str] | None = None   # SAUCD: the (operator, convention) of its spectra
 
     def __call__(self, test_mesh, reference_mesh, **options) -> float:
         unknown = sorted(set(options) - set(self.options))
@@ -61,27 +62,38 @@ def _saucd_weights(weights):
     return np.asarray(weights, dtype=np.float64)
 
 
-def _saucd(operator: str, weighted: bool):
+def _saucd(operator: str, weighted: bool, convention: str = "saucd", prune: float = 0.001):
     def metric(test_mesh, reference_mesh, cache_dir=None, test_spectrum=None,
-               reference_spectrum=None, weights=None):
+               reference_spectrum=None, weights=None, prune=prune, lowest=None):
         from . import SpectrumCache, saucd_from_spectra, spectrum
 
         def spec(mesh, given):
             if given is not None:
                 return given
             if cache_dir is not None:
-                return SpectrumCache(cache_dir).get_or_compute(mesh, operator)
-            return spectrum(mesh, operator=operator)
+                return SpectrumCache(cache_dir).get_or_compute(mesh, operator, convention=convention)
+            return spectrum(mesh, operator=operator, convention=convention)
 
         w = _saucd_weights(weights) if weighted else None
         return saucd_from_spectra(spec(test_mesh, test_spectrum),
-                                  spec(reference_mesh, reference_spectrum), weights=w)
+                                  spec(reference_mesh, reference_spectrum), weights=w,
+                                  prune=prune, lowest=lowest)
 
     return metric
 
 
+def _saucd_metric(name: str, description: str, operator: str, weighted: bool = False,
+                  convention: str = "saucd", prune: float = 0.001) -> Metric:
+    options = _SAUCD + (("weights",) if weighted else ()) + (
+        ("prune", "lowest") if convention == "saucd" else ())
+    return Metric(name, True, description, _saucd(operator, weighted, convention, prune), options,
+                  spectrum=(operator, convention))
+
+
 _DISTANCE = ("samples", "seed")
 _SAUCD = ("cache_dir", "test_spectrum", "reference_spectrum")
+_AUTHORS = ("the authors' published code (tyluann/SAUCD metrics/SAUCD.py) in float64: |cot|-sum "
+            "operator over √(A_iA_j+1e-10), raw coordinates, their cut, clamped to [0, 2]")
 _SAMPLING = "30k area-weighted seeded samples per mesh, D = reference bbox diagonal"
 
 METRICS: dict[str, Metric] = {m.name: m for m in [
@@ -109,16 +121,26 @@ METRICS: dict[str, Metric] = {m.name: m for m in [
            "single-shape FID (Wu & Zheng 2022) of layer-2 features of their ShapeNet classifier "
            "(Clsshapenet_128.pth, user-supplied) on one cubic 128³ grid; unitless",
            _ssfid, ("weights", "resolution")),
-    Metric("saucd", True,
-           "SAUCD: area between the unit-area cotan-DLBO spectra (SPEC §4), scale-free, in [0, 2]",
-           _saucd("cotan", weighted=False), _SAUCD),
-    Metric("saucd_topo", True,
-           "SAUCD with the graph (topology) Laplacian D − A (SPEC §4.9), in [0, 2]",
-           _saucd("topology", weighted=False), _SAUCD),
-    Metric("saucd_weighted", True,
-           "human-adjusted SAUCD: spectrum difference weighted by 20 learned knot weights "
-           "(SPEC §4.8; all ones = plain SAUCD)",
-           _saucd("cotan", weighted=True), _SAUCD + ("weights",)),
+    _saucd_metric("saucd",
+                  "SAUCD: area between the unit-area cotan-DLBO spectra (SPEC §4), scale-free, "
+                  "in [0, 2]", "cotan"),
+    _saucd_metric("saucd_topo",
+                  "SAUCD with the graph (topology) Laplacian D − A (SPEC §4.9), in [0, 2]",
+                  "topology"),
+    _saucd_metric("saucd_weighted",
+                  "human-adjusted SAUCD: spectrum difference weighted by 20 learned knot weights "
+                  "(SPEC §4.8; all ones = plain SAUCD)", "cotan", weighted=True),
+    _saucd_metric("saucd_lowpass",
+                  "robust variant, not the paper's: saucd on the lower half of each spectrum "
+                  "(prune=0.5 instead of 0.001)", "cotan", prune=0.5),
+    _saucd_metric("saucd_authors", f"SAUCD as {_AUTHORS}", "cotan", convention="authors"),
+    _saucd_metric("saucd_topo_authors",
+                  f"topology SAUCD as {_AUTHORS}; their operator is adjacency + identity",
+                  "topology", convention="authors"),
+    _saucd_metric("saucd_weighted_authors",
+                  f"weighted SAUCD as {_AUTHORS}; their 20 piecewise-constant bins over "
+                  "λ' ∈ [−0.05, 0], |w| (their .pth checkpoints or a weights JSON)",
+                  "cotan", weighted=True, convention="authors"),
 ]}
 
 

@@ -1,7 +1,9 @@
 """Human-adjusted SAUCD weights (SPEC §4.8, §8): 20 non-negative weights at fixed knots.
 
 Weights file: JSON ``{"knots": [...20], "weights": [...20], ...}`` (other keys, such as
-``objects`` and ``loss``, are metadata and ignored here).
+``objects`` and ``loss``, are metadata and ignored here), or one of the authors' PyTorch weight
+checkpoints (tyluann/SAUCD train_weights: ``torch.load(path)['model']['weight']``, 20 values; read
+when torch is installed).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ N_KNOTS = 20
 KNOTS = 0.05 * np.arange(N_KNOTS) / (N_KNOTS - 1)   # λ'_k = 0.05·k/19 (normalized frequency)
 KNOTS.setflags(write=False)
 _KNOT_TOLERANCE = 1e-12
+CHECKPOINT_SUFFIXES = (".pth", ".pt", ".tar")
 
 
 class WeightsError(ValueError):
@@ -39,8 +42,11 @@ def validate_weights(weights, source: str = "weights") -> np.ndarray:
 
 
 def load_weights(path) -> np.ndarray:
-    """Read and validate a weights file; return its 20 weights."""
+    """Read and validate a weights file (JSON, or an authors' ``.pth``/``.pt``/``.tar``
+    checkpoint); return its 20 weights."""
     path = Path(path)
+    if path.suffix.lower() in CHECKPOINT_SUFFIXES:
+        return load_checkpoint_weights(path)
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
     except OSError as error:
@@ -56,6 +62,29 @@ def load_weights(path) -> np.ndarray:
     if not isinstance(document["weights"], list):
         raise WeightsError(f"{path}: 'weights' must be a list of {N_KNOTS} numbers")
     return validate_weights(document["weights"], source=f"{path}: 'weights'")
+
+
+def load_checkpoint_weights(path) -> np.ndarray:
+    """The 20 weights of an authors' checkpoint, ``torch.load(path)['model']['weight']``, as |w|:
+    their code applies the absolute values (metrics/SAUCD.py ``weight_seqment(torch.abs(w))``)."""
+    path = Path(path)
+    try:
+        import torch
+    except ImportError:
+        raise WeightsError(f"{path}: reading a PyTorch checkpoint needs torch "
+                           "(pip install torch)") from None
+    if not path.is_file():
+        raise WeightsError(f"{path}: cannot read weights file (not found)")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        values = checkpoint["model"]["weight"]
+    except (KeyError, TypeError, IndexError):
+        raise WeightsError(f"{path}: not an authors' checkpoint (no ['model']['weight'])") from None
+    except Exception as error:  # noqa: BLE001 - torch raises many types for unreadable files
+        raise WeightsError(f"{path}: cannot read PyTorch checkpoint ({error})") from None
+    values = np.abs(np.asarray(values.detach().cpu() if hasattr(values, "detach") else values,
+                               dtype=np.float64)).ravel()
+    return validate_weights(values.tolist(), source=f"{path}: ['model']['weight']")
 
 
 def weights_document(weights, **metadata) -> dict:

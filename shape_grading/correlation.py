@@ -416,6 +416,8 @@ def read_measure_table(path) -> pd.DataFrame:
     if missing:
         raise ShapeGradingError(f"{path}: missing columns {missing}")
     table["error"] = _error_text(table["error"])
+    if "warning" in table.columns:      # conditioning warnings of SAUCD cells, "" when fine
+        table["warning"] = _error_text(table["warning"])
     _numeric(table, ["level", "value"], path)
     table["level"] = table["level"].astype(int)
     return table

@@ -4,9 +4,12 @@ Outputs (default folder ``DATASET/measure/``; ``--out FILE`` names the metrics C
 files go beside it):
 
 - ``metrics.csv`` / ``metrics.parquet``: one row per cell, columns ``object, kind, level, metric,
-  value, seconds, error``, sorted by (object, kind, level, metric). ``error`` is ``""`` when the
-  value is fine; otherwise ``value`` is NaN and ``error`` holds the message — ``"unavailable: ..."``
-  for a metric that cannot run here (ssfid without its weights), which is not a failure.
+  value, seconds, error, warning``, sorted by (object, kind, level, metric). ``error`` is ``""``
+  when the value is fine; otherwise ``value`` is NaN and ``error`` holds the message —
+  ``"unavailable: ..."`` for a metric that cannot run here (ssfid without its weights), which is
+  not a failure. ``warning`` is ``""`` unless a SAUCD cell's test or reference spectrum looks
+  ill-conditioned (``metrics.Conditioning.warning``), e.g. ``"test: smallest face 2.7e-25 x mean
+  face area"``; the value is still computed.
   ``seconds`` is the cell's wall time in its worker, including preparation shared with later
   cells of the same mesh (surface samples and KD-trees are built by the first distance metric,
   the mesh's spectrum by the first SAUCD metric).
@@ -20,8 +23,9 @@ kept and not recomputed. The tables are rewritten atomically every few seconds a
 a killed run loses at most the last few seconds of work. Exit status 1 if any cell failed (an
 unavailable metric does not count), else 0.
 
-Each reference's SAUCD spectra (cotan and topology) are computed once per run, in one task per
-reference; the small (λ, F) arrays are passed to every task of that object's distorted meshes.
+Each reference's SAUCD spectra (one per operator and convention the metrics need) are computed
+once per run, in one task per reference; metrics that share a spectrum (saucd, saucd_weighted,
+saucd_lowpass; saucd_authors, saucd_weighted_authors) compute it once per mesh; the small (λ, F) arrays are passed to every task of that object's distorted meshes.
 The spectrum disk cache (``DATASET/cache/spectra``, env ``SHAPE_GRADING_CACHE``) keeps them
 across runs.
 """
@@ -49,9 +53,9 @@ from .fileio import atomic_path, sha256_file, write_json
 
 log = logging.getLogger(__name__)
 
-COLUMNS = ["object", "kind", "level", "metric", "value", "seconds", "error"]
+COLUMNS = ["object", "kind", "level", "metric", "value", "seconds", "error", "warning"]
 KNOT_COLUMNS = ["object", "kind", "level", "k", "value"]
-SAUCD_OPERATORS = {"saucd": "cotan", "saucd_topo": "topology", "saucd_weighted": "cotan"}
+KNOT_SPECTRUM = ("cotan", "saucd")   # the knot masses B_k are those of saucd_weighted
 UNAVAILABLE = "unavailable:"
 DEFAULT_SAMPLES = 30_000
 DEFAULT_SEED = 0
@@ -85,7 +89,7 @@ class MeshTask:
     options: dict  # metric name -> keyword options
     knots: bool  # compute the knot masses
     cache_dir: Path
-    reference_spectra: dict = field(default_factory=dict)  # operator -> Spectrum or error str
+    reference_spectra: dict = field(default_factory=dict)  # (operator, convention) -> Spectrum or error str
 
 
 def _error_text(exc: BaseException) -> str:
@@ -96,8 +100,16 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
-def reference_spectra(path: Path, operators: list[str], cache_dir: Path) -> dict:
-    """Worker task: the reference's spectrum for each operator (an error string where it failed)."""
+def saucd_spectrum(name: str) -> tuple[str, str] | None:
+    """The (operator, convention) of a SAUCD metric's spectra, None for other metrics."""
+    import metrics
+
+    return metrics.get(name).spectrum
+
+
+def reference_spectra(path: Path, operators: list, cache_dir: Path) -> dict:
+    """Worker task: the reference's spectrum for each (operator, convention) (an error string
+    where it failed)."""
     import metrics
 
     from .meshio import load_mesh
@@ -108,12 +120,21 @@ def reference_spectra(path: Path, operators: list[str], cache_dir: Path) -> dict
         return {op: f"reference {path.name}: {_error_text(exc)}" for op in operators}
     cache = metrics.SpectrumCache(cache_dir)
     out = {}
-    for op in operators:
+    for operator, convention in operators:
         try:
-            out[op] = cache.get_or_compute(mesh, op)
+            out[operator, convention] = cache.get_or_compute(mesh, operator, convention=convention)
         except Exception as exc:
-            out[op] = f"reference {op} spectrum: {_error_text(exc)}"
+            out[operator, convention] = (f"reference {operator} ({convention}) spectrum: "
+                                         f"{_error_text(exc)}")
     return out
+
+
+def spectra_warning(test, reference) -> str:
+    """The cell's ``warning``: the conditioning warnings of its test and reference spectra."""
+    parts = [f"{role}: {spec.conditioning.warning}" for role, spec in
+             (("test", test), ("reference", reference))
+             if spec.conditioning is not None and spec.conditioning.warning]
+    return " | ".join(parts)
 
 
 def measure_mesh(task: MeshTask) -> tuple[list[dict], list[float] | None]:
@@ -128,36 +149,40 @@ def measure_mesh(task: MeshTask) -> tuple[list[dict], list[float] | None]:
         test, reference = load_mesh(rec.path), load_mesh(task.reference_path)
     except Exception as exc:
         text = _error_text(exc)
-        return [dict(key, metric=m, value=np.nan, seconds=0.0, error=text)
+        return [dict(key, metric=m, value=np.nan, seconds=0.0, error=text, warning="")
                 for m in task.metrics], None
-    test_spectra: dict = {}
+    test_spectra: dict = {}   # (operator, convention) -> Spectrum: each computed once per mesh
 
-    def spectra(op):
-        ref = task.reference_spectra.get(op)
+    def spectra(kind):
+        ref = task.reference_spectra.get(kind)
         if isinstance(ref, str):
             raise RuntimeError(ref)
-        if op not in test_spectra:
-            test_spectra[op] = metrics.SpectrumCache(task.cache_dir).get_or_compute(test, op)
-        return test_spectra[op], ref
+        if kind not in test_spectra:
+            operator, convention = kind
+            test_spectra[kind] = metrics.SpectrumCache(task.cache_dir).get_or_compute(
+                test, operator, convention=convention)
+        return test_spectra[kind], ref
 
     rows = []
     for name in task.metrics:
         metric = metrics.get(name)
         options = dict(task.options.get(name, {}))
         start = time.perf_counter()
+        warning = ""
         try:
-            if name in SAUCD_OPERATORS:
-                options["test_spectrum"], options["reference_spectrum"] = spectra(
-                    SAUCD_OPERATORS[name])
+            if metric.spectrum is not None:
+                pair = spectra(metric.spectrum)
+                options["test_spectrum"], options["reference_spectrum"] = pair
+                warning = spectra_warning(*pair)
             value, error = metric(test, reference, **options), ""
         except Exception as exc:
             value, error = np.nan, _error_text(exc)
         rows.append(dict(key, metric=name, value=value, seconds=time.perf_counter() - start,
-                         error=error))
+                         error=error, warning=warning))
     knots = None
     if task.knots:
         try:
-            knots = [float(b) for b in metrics.knot_masses(*spectra("cotan"))]
+            knots = [float(b) for b in metrics.knot_masses(*spectra(KNOT_SPECTRUM))]
         except Exception as exc:
             log.warning("%s: no knot masses (%s)", rec.name, _error_text(exc))
     return rows, knots
@@ -181,7 +206,7 @@ def _read_table(path: Path, columns: list[str]) -> pd.DataFrame:
 def _frame(rows: list[dict], columns: list[str], sort: list[str]) -> pd.DataFrame:
     table = pd.DataFrame(rows, columns=columns)
     types = {"object": str, "kind": str, "level": "int64", "metric": str, "value": "float64",
-             "seconds": "float64", "error": str, "k": "int64"}
+             "seconds": "float64", "error": str, "warning": str, "k": "int64"}
     table = table.astype({c: types[c] for c in columns})
     return table.sort_values(sort, kind="mergesort").reset_index(drop=True)
 
@@ -229,9 +254,9 @@ def _options(names, samples, seed, saucd_weights, ssfid_weights) -> tuple[dict, 
                                     "(--ssfid-weights or SHAPE_GRADING_SSFID_WEIGHTS)")
         options["ssfid"] = {} if ssfid_weights is None else {"weights": str(ssfid_weights)}
         settings["ssfid"] = {"weights": _fingerprint(ssfid_weights)}
-    if "saucd_weighted" in names:
-        options["saucd_weighted"] = {} if weights is None else {"weights": weights}
-        settings["saucd_weighted"] = {"weights": _fingerprint(saucd_weights)}
+    for name in set(names) & {"saucd_weighted", "saucd_weighted_authors"}:
+        options[name] = {} if weights is None else {"weights": weights}
+        settings[name] = {"weights": _fingerprint(saucd_weights)}
     return options, settings
 
 
@@ -258,9 +283,9 @@ def _run(tasks, pool, limit: int, cache_dir: Path, on_result) -> None:
     is called in the caller's process as each mesh finishes."""
     operators: dict = {}  # object -> spectrum operators its tasks need
     for task in tasks:
-        ops = {SAUCD_OPERATORS[n] for n in task.metrics if n in SAUCD_OPERATORS}
+        ops = {saucd_spectrum(n) for n in task.metrics} - {None}
         if task.knots:
-            ops.add("cotan")
+            ops.add(KNOT_SPECTRUM)
         operators.setdefault(task.record.object, set()).update(ops)
     waiting: dict = {}  # object -> its mesh tasks, until the reference spectra arrive
     ready = deque()
@@ -293,7 +318,8 @@ def _run(tasks, pool, limit: int, cache_dir: Path, on_result) -> None:
             except Exception as exc:  # the worker died, or the task could not be sent
                 rec = item.record
                 rows = [{"object": rec.object, "kind": rec.kind, "level": rec.level, "metric": n,
-                         "value": np.nan, "seconds": 0.0, "error": f"worker: {_error_text(exc)}"}
+                         "value": np.nan, "seconds": 0.0, "error": f"worker: {_error_text(exc)}",
+                         "warning": ""}
                         for n in item.metrics]
                 knots = None
             on_result(item, rows, knots)
@@ -322,7 +348,7 @@ def measure(dataset_dir, metrics="all", out=None, jobs=None, executor="local", s
     options, settings = _options(names, samples, seed, saucd_weights, ssfid_weights)
     cells, knot_rows = _finished(csv, csv.parent / "measure.json", settings)
 
-    want_knots = any(n in SAUCD_OPERATORS for n in names)
+    want_knots = any(saucd_spectrum(n) for n in names)
     tasks = []
     for rec in dataset.meshes:
         todo = [n for n in names if (rec.object, rec.kind, rec.level, n) not in cells]
@@ -407,7 +433,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
     parser.add_argument("--executor", choices=EXECUTORS, default="local")
     parser.add_argument("--scheduler", help="Dask scheduler address tcp://host:port (--executor dask)")
-    parser.add_argument("--saucd-weights", help="weights JSON for saucd_weighted (default all ones)")
+    parser.add_argument("--saucd-weights",
+                        help="weights for saucd_weighted and saucd_weighted_authors: a weights "
+                             "JSON or an authors' .pth checkpoint (default all ones)")
     parser.add_argument("--ssfid-weights",
                         help="Clsshapenet_128.pth for ssfid (or env SHAPE_GRADING_SSFID_WEIGHTS)")
     parser.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,

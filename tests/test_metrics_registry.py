@@ -9,7 +9,8 @@ import trimesh
 import metrics
 
 NAMES = ["chamfer", "fscore", "iou", "uhd", "hausdorff", "ssfid", "saucd", "saucd_topo",
-         "saucd_weighted"]
+         "saucd_weighted", "saucd_lowpass", "saucd_authors", "saucd_topo_authors",
+         "saucd_weighted_authors"]
 HIGHER_IS_BETTER = {"fscore", "iou"}
 
 
