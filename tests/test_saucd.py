@@ -103,6 +103,35 @@ def test_pruning_and_normalization():
         normalized_spectrum(synthetic([0, 1, 2], [0, 0, 0]))
 
 
+def test_prune_fraction_and_lowest_k():
+    rng = np.random.default_rng(2)
+    spec = random_spectrum(rng, 1000)
+    assert np.array_equal(pruned(spec, prune=0.5)[0], spec.eigenvalues[:500])
+    assert np.array_equal(pruned(spec, prune=0.0)[1], spec.amplitudes)
+    assert np.array_equal(pruned(spec, lowest=300)[0], spec.eigenvalues[:300])
+    assert len(pruned(spec, prune=0.9, lowest=300)[0]) == 100        # both: the stricter wins
+    authors = Spectrum(-spec.eigenvalues[::-1], spec.amplitudes[::-1], convention="authors")
+    assert np.array_equal(pruned(authors)[0], authors.eigenvalues[1:])   # their first = highest
+    assert np.array_equal(pruned(authors, lowest=300)[0], authors.eigenvalues[-300:])
+    for bad in [dict(prune=1.0), dict(prune=-0.1), dict(lowest=1), dict(lowest=2.5)]:
+        with pytest.raises(ValueError, match="prune|lowest"):
+            pruned(spec, **bad)
+
+
+def test_lowpass_is_saucd_of_the_lower_half(sphere, blob):
+    import metrics
+
+    a, b = MEMORY.get_or_compute(sphere), MEMORY.get_or_compute(blob)
+    half = saucd_from_spectra(a, b, prune=0.5)
+    assert metrics.get("saucd_lowpass")(sphere, blob, test_spectrum=a, reference_spectrum=b) == half
+    n = len(a.eigenvalues)
+    lower = (Spectrum(a.eigenvalues[: n - n // 2], a.amplitudes[: n - n // 2]),
+             Spectrum(b.eigenvalues[: n - n // 2], b.amplitudes[: n - n // 2]))
+    assert half == pytest.approx(saucd_from_spectra(*lower, prune=0.0), rel=1e-12)
+    assert metrics.get("saucd")(sphere, blob, test_spectrum=a, reference_spectrum=b,
+                                lowest=300) == saucd_from_spectra(a, b, lowest=300)
+
+
 def test_disjoint_spectra_reach_two():
     test = synthetic([0, 1, 2, 3, 4, 5, 6], [0, 0, 0, 0, 1, 1, 0])
     reference = synthetic([0, 1, 2, 3, 4, 5, 6], [0, 1, 1, 0, 0, 0, 0])
