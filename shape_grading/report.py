@@ -11,6 +11,8 @@ external weights file (trained elsewhere), else the row is reported unavailable.
 
 Outputs in ``OUT``: ``benchmark.csv`` (the tidy table, with an ``observers`` column),
 ``tables/{criterion}.md|.tex|.csv``, ``kinds.csv`` (per-kind breakdown), ``paired_tests.csv``,
+``monotonicity.csv`` (per metric, object and kind: Spearman of badness with distortion level),
+``warnings.csv`` (every mesh whose SAUCD spectra measure flagged as ill-conditioned),
 ``figures/*.png``, ``report.json`` (counts and settings) and ``index.html``. When any score
 came from simulated observers every table and the page say so at the top.
 """
@@ -30,6 +32,7 @@ from .correlation import (CRITERIA, Benchmark, read_human_scores, read_measure_t
 from .dataset import Dataset
 from .errors import ShapeGradingError
 from .fileio import write_json, write_text
+from .monotonicity import monotonicity, monotonicity_summary, warned_meshes
 from .train import HELDOUT_FILE
 
 WEIGHTED = "saucd_weighted"
@@ -147,6 +150,11 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     paired = _paired_tests(bench, tidy)
     write_text(out / "paired_tests.csv", paired.assign(observers=note or "human").to_csv(
         index=False, float_format="%.6f"))
+    mono = monotonicity(table, lower)
+    write_text(out / "monotonicity.csv", mono.to_csv(index=False, float_format="%.6f"))
+    warned = warned_meshes(table)
+    write_text(out / "warnings.csv", warned.to_csv(index=False))
+    mono_summary = monotonicity_summary(mono)
 
     fig_dir = out / "figures"
     problems = []
@@ -178,11 +186,14 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
                "bootstrap": {"replicates": n_boot, "seed": seed,
                              "unit": "meshes resampled within each object"},
                "counts": counts, "figure_problems": problems,
+               "monotonicity": {m: round(float(v), 6) for m, v in mono_summary["all"].items()},
+               "warned_meshes": int(len(warned)),
                "seconds": round(time.perf_counter() - started, 2)}
     write_json(out / "report.json", summary)
     index = out / "index.html"
     write_text(index, _page(ds, tidy, labels, note, simulation, written, kinds, paired,
-                            weights_doc, counts, summary, draw, contact_sheets))
+                            weights_doc, counts, summary, draw, contact_sheets,
+                            _monotonicity_html(mono_summary, warned, labels)))
     return index
 
 
@@ -207,8 +218,36 @@ border:2px solid #c00;padding:.8em;font-weight:bold}.small{font-size:.85em;color
 img{max-width:100%;border:1px solid #eee}"""
 
 
+def _monotonicity_html(summary: pd.DataFrame, warned: pd.DataFrame, labels: dict) -> str:
+    """The monotonicity table and the list of warned meshes, as HTML."""
+    kinds = [c for c in summary.columns if c not in ("all", "n_a")]
+    head = "".join(f"<th>{escape(str(k))}</th>" for k in kinds)
+    body = "".join(f"<tr><th>{escape(labels.get(m, m))}</th>"
+                   + "".join(f"<td>{summary.at[m, k]:.3f}</td>" for k in kinds)
+                   + f"<td><b>{summary.at[m, 'all']:.3f}</b></td><td>{summary.at[m, 'n_a']}</td>"
+                   "</tr>" for m in summary.index)
+    parts = ["<h2>Monotonicity with distortion level</h2><p class=small>Within each object and "
+             "kind, the Spearman correlation of the metric's badness with the distortion level "
+             "(+1: every level worse than the one before), averaged over objects (n/a, a "
+             "constant value, counted as 0). No observers needed. "
+             "<a href='monotonicity.csv'>monotonicity.csv</a></p>",
+             f"<table><tr><th>metric</th>{head}<th>all</th><th>n/a</th></tr>{body}</table>",
+             f"<h2>Ill-conditioned spectra ({len(warned)} warnings)</h2><p class=small>Meshes "
+             "whose SAUCD test or reference spectrum looks ill-conditioned (docs/"
+             "saucd-conventions.md); their SAUCD values are computed but deserve doubt. "
+             "<a href='warnings.csv'>warnings.csv</a></p>"]
+    if len(warned):
+        rows = "".join(f"<tr><th>{escape(f'{r.object}_{r.kind}_{r.level}')}</th>"
+                       f"<td style='text-align:left'>{escape(r.warning)}</td>"
+                       f"<td style='text-align:left'>{escape(r.metrics)}</td></tr>"
+                       for r in warned.itertuples())
+        parts.append(f"<table><tr><th>mesh</th><th>warning</th><th>metrics</th></tr>{rows}"
+                     "</table>")
+    return "\n".join(parts)
+
+
 def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_doc, counts,
-          summary, draw, contact_sheets) -> str:
+          summary, draw, contact_sheets, monotonic_html: str = "") -> str:
     def rel(path):
         return escape(str(Path(path).relative_to(Path(written[HEADLINE]["md"]).parent.parent)))
 
@@ -269,6 +308,7 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
                                               if na_grid.at[m, k] else "") + "</td>"
                 for k in grid.columns) + "</tr>" for m in grid.index)
         parts.append(f"<table><tr><th>metric</th>{head}</tr>{body}</table>")
+    parts.append(monotonic_html)
     if weights_doc is not None:
         parts.append("<h2>Learned weights (human-adjusted SAUCD)</h2>"
                      + ("<img src='figures/weights.png'>" if draw else "")

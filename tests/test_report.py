@@ -194,3 +194,26 @@ def test_software_renderer_silhouette_and_occlusion():
         front = render(tilted, faces, 100, camera)
         covered = front < 1
         np.testing.assert_array_equal(both[covered], front[covered])
+
+
+def test_report_has_monotonicity_and_warned_meshes(tiny, tmp_path):
+    dataset, csv = tiny
+    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=3)
+    table = pd.read_csv(csv, keep_default_na=False, na_values=[""])
+    table["warning"] = np.where((table.metric == "saucd") & (table.level == 4),
+                                "reference: max eigenvalue 2.0e+08 x median", "")
+    measured = tmp_path / "measure"
+    measured.mkdir()
+    table.to_csv(measured / "metrics.csv", index=False)
+    (measured / "measure.json").write_text((csv.parent / "measure.json").read_text())
+    index = report(dataset, tmp_path / "report", measured / "metrics.csv", scores_csv,
+                   n_boot=0, progress=False, draw=False)
+    cells = pd.read_csv(index.parent / "monotonicity.csv")
+    assert set(cells.metric) == {"truth", "noisy", "random", "saucd"}   # no value: ssfid, weighted
+    warned = pd.read_csv(index.parent / "warnings.csv")
+    assert len(warned) == 2 * 7 and set(warned.level) == {4}
+    page = index.read_text()
+    assert "Monotonicity with distortion level" in page and "Ill-conditioned spectra (14" in page
+    assert "ball_whiteNoise_4" in page
+    summary = json.loads((index.parent / "report.json").read_text())
+    assert summary["warned_meshes"] == 14 and summary["monotonicity"]["truth"] > 0.5
