@@ -85,7 +85,8 @@ class Conditioning:
         """Empty when fine, else the reasons the spectrum looks ill-conditioned, '; '-joined."""
         reasons = []
         if self.faces_dropped:
-            reasons.append(f"{self.faces_dropped} degenerate or duplicate faces dropped")
+            plural = "s" if self.faces_dropped > 1 else ""
+            reasons.append(f"{self.faces_dropped} face{plural} dropped by the clean-up")
         if self.min_face_area_ratio < WARN_MIN_FACE_AREA_RATIO:
             reasons.append(f"smallest face {self.min_face_area_ratio:.1e} x mean face area")
         if self.eigenvalue_ratio > WARN_EIGENVALUE_RATIO:

@@ -135,8 +135,9 @@ def test_local_workers_get_a_share_of_the_blas_threads():
 
 
 def test_reference_spectra_are_computed_once_per_run(quick_dataset, tmp_path, monkeypatch):
-    """With 3 meshes of one object: the reference's cotan and topology spectra are requested
-    once each (then passed to every mesh task), each distorted mesh's once per operator."""
+    """With 3 meshes of one object: the reference's spectra (cotan and topology, in both
+    conventions) are requested once each (then passed to every mesh task), each distorted
+    mesh's once per operator and convention, however many metrics share it."""
     from metrics.meshdata import mesh_digest
     from shape_grading.dataset import Dataset
 
@@ -145,16 +146,47 @@ def test_reference_spectra_are_computed_once_per_run(quick_dataset, tmp_path, mo
     original = metrics.SpectrumCache.get_or_compute
 
     def counting(self, mesh, operator="cotan", **kw):
-        calls.append((mesh_digest(mesh), operator))
+        calls.append((mesh_digest(mesh), operator, kw.get("convention", "saucd")))
         return original(self, mesh, operator, **kw)
 
     monkeypatch.setattr(metrics.SpectrumCache, "get_or_compute", counting)
-    measure(data, metrics="saucd,saucd_topo,saucd_weighted", jobs=1, progress=False,
+    saucds = [name for name, m in metrics.METRICS.items() if m.spectrum is not None]
+    assert len(saucds) == 7
+    measure(data, metrics=",".join(saucds), jobs=1, progress=False,
             cache_dir=tmp_path / "spectra")  # jobs=1 runs in this process: the patch applies
     ds = Dataset(data)
     ref = mesh_digest(ds.reference(ds.objects[0]))
-    assert sorted(op for digest, op in calls if digest == ref) == ["cotan", "topology"]
-    assert len(calls) == 2 + 3 * 2
+    assert sorted(c[1:] for c in calls if c[0] == ref) == [
+        ("cotan", "authors"), ("cotan", "saucd"), ("topology", "authors"), ("topology", "saucd")]
+    assert len(calls) == 4 + 3 * 4
+
+
+def test_warning_column_flags_ill_conditioned_spectra(quick_dataset, tmp_path):
+    """A sliver face in one distorted mesh: its SAUCD cells carry the test spectrum's warning,
+    its other cells and the other meshes' cells none."""
+    import trimesh
+
+    from shape_grading.meshio import load_mesh, save_ply
+
+    data = small_copy(quick_dataset, tmp_path / "data", meshes=2)
+    info = json.loads((data / "dataset.json").read_text())
+    path = data / info["meshes"][0]["path"]
+    mesh = load_mesh(path)
+    a, b = mesh.faces[0, :2]
+    tip = 0.5 * (mesh.vertices[a] + mesh.vertices[b]) + 1e-7 * mesh.face_normals[0]
+    save_ply(trimesh.Trimesh(np.vstack([mesh.vertices, tip]),
+                             np.vstack([mesh.faces, [[a, b, len(mesh.vertices)]]]),
+                             process=False), path)
+    csv = measure(data, metrics="chamfer,saucd,saucd_authors", jobs=1, samples=1000,
+                  progress=False)
+    table = pd.read_csv(csv, keep_default_na=False, na_values={"value": [""]})
+    flagged = table[table["warning"] != ""]
+    assert sorted(flagged["metric"]) == ["saucd", "saucd_authors"]
+    assert (flagged["level"] == info["meshes"][0]["level"]).all()
+    warning = flagged.set_index("metric")["warning"]
+    assert warning["saucd"].startswith("test: max eigenvalue")                # 1.9e5 × median
+    assert warning["saucd_authors"] == "test: 1 face dropped by the clean-up"  # non-manifold edge
+    assert "reference" not in " ".join(flagged["warning"])
 
 
 def test_dask_scheduler_address_joins_a_running_cluster(quick_dataset, tmp_path):
