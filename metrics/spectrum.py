@@ -15,14 +15,18 @@ engine avoids forming them (all steps are LAPACK, every eigenpair is exact to ro
 ``dormtr`` and ``dbdsqr`` are not wrapped by ``scipy.linalg.lapack``; they are called through
 the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
 Peak memory: one dense N×N float64 array plus O(N) (the dstemr fallback forms an N×N matrix of
-tridiagonal eigenvectors, but only after the dense array is released).
+tridiagonal eigenvectors, but only after the dense array is released); topology operators keep
+up to REUSE_ENTRIES reductions (N×N each) for meshes that share a connectivity.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
+import hashlib
 import os
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -166,19 +170,21 @@ def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = N
     if convention == "saucd":
         faces, dropped = clean_faces(faces)
         eigenvalues, projections = eigen_projections(
-            laplacian((vertices, faces), operator), vertices - vertices.mean(axis=0))
+            laplacian((vertices, faces), operator), vertices - vertices.mean(axis=0),
+            reuse=operator == "topology")
         amplitudes = eigenspace_amplitudes(eigenvalues, projections)
     else:
         faces, dropped = authors.clean_faces(vertices, faces)
         eigenvalues, amplitudes = _indefinite_spectrum(authors.laplacian(vertices, faces, operator),
-                                                       vertices)
+                                                       vertices, reuse=operator == "topology")
     areas = face_areas(vertices, faces)
     area_ratio = float(areas.min() / areas.mean()) if len(areas) and areas.mean() > 0 else 0.0
     return Spectrum(eigenvalues, amplitudes, Conditioning.of(dropped, area_ratio, eigenvalues),
                     convention)
 
 
-def _indefinite_spectrum(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _indefinite_spectrum(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
+                         ) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (ascending) and eigenspace amplitudes of any symmetric sparse matrix with the
     exact PSD engine: it solves M = sI − matrix, s ≥ λ_max by Gershgorin (s = 0 for a negative
     semidefinite Laplacian), so λ = s − μ; degenerate eigenspaces are grouped on μ, the spectrum
@@ -188,7 +194,7 @@ def _indefinite_spectrum(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.nd
     rows = np.asarray(abs(matrix).sum(axis=1)).ravel() - np.abs(diagonal) + diagonal
     shift = max(float(rows.max()) if len(rows) else 0.0, 0.0)
     shifted = (sp.identity(matrix.shape[0], format="csr") * shift - matrix).tocsr()
-    values, projections = eigen_projections(shifted, signal)
+    values, projections = eigen_projections(shifted, signal, reuse)
     amplitudes = eigenspace_amplitudes(values, projections)
     return (shift - values)[::-1], amplitudes[::-1]
 
@@ -239,21 +245,27 @@ def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | 
     return cache.get_or_compute(mesh, operator, max_vertices, convention)
 
 
-def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """All eigenvalues (ascending, negatives clipped to 0) of a symmetric sparse matrix and the
     projections UᵀS of the signal S (N, k) on its orthonormal eigenvectors U, shape (N, k).
 
     A matrix that is block diagonal (a mesh of several connected components, such as a surface
     with floating outlier spheres) is solved block by block: the eigenpairs of a block diagonal
     matrix are exactly those of its blocks, and the cost drops from N³ to Σ Nᵢ³.
+
+    ``reuse=True`` (topology operators, which depend on the faces only) keeps the tridiagonal
+    reduction of each block in memory (at most REUSE_ENTRIES, keyed by the matrix content): a
+    later mesh with the same connectivity but other coordinates skips the O(N³) step, with
+    results bitwise equal to a fresh solve (the same LAPACK calls on the same numbers).
     """
     n_blocks, labels = csgraph.connected_components(matrix, directed=False)
     if n_blocks == 1:
-        return _block_eigen_projections(matrix, signal)
+        return _block_eigen_projections(matrix, signal, reuse=reuse)
     order = np.argsort(labels, kind="stable")
     starts = np.searchsorted(labels[order], np.arange(n_blocks + 1))
     matrix = sp.csr_matrix(matrix)
-    parts = [_block_eigen_projections(matrix[idx][:, idx], signal[idx])
+    parts = [_block_eigen_projections(matrix[idx][:, idx], signal[idx], reuse=reuse)
              for idx in (order[a:b] for a, b in zip(starts[:-1], starts[1:]))]
     eigenvalues = np.concatenate([values for values, _ in parts])
     projections = np.concatenate([proj for _, proj in parts])
@@ -261,15 +273,24 @@ def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarr
     return eigenvalues[ascending], projections[ascending]
 
 
-def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
+                              ) -> tuple[np.ndarray, np.ndarray]:
     """eigen_projections of one connected block (dense LAPACK path)."""
     n = matrix.shape[0]
     signal = np.asfortranarray(signal, dtype=np.float64)
     if n == 1:
         return np.maximum(matrix.toarray()[0], 0.0), signal.copy()
-    dense = matrix.toarray().T          # symmetric, so the transposed view is Fortran-ordered
-    diagonal, offdiagonal, rotated = _tridiagonalize(dense, signal)
-    del dense                           # the N×N array is no longer needed
+    key = _matrix_key(matrix) if reuse else None
+    reduction = _kept_reduction(key)
+    if reduction is None:
+        # symmetric, so the transposed view is Fortran-ordered; overwritten by the reflectors
+        reduction = _tridiagonalize(matrix.toarray().T)
+        if reuse:
+            _keep_reduction(key, reduction)
+    reflectors, tau, diagonal, offdiagonal = reduction
+    rotated = signal.copy(order="F")
+    _ormtr_transpose(reflectors, tau, rotated)
+    del reflectors, reduction             # the N×N array is no longer needed (unless kept)
     try:
         eigenvalues, projections = _tridiagonal_projections(diagonal, offdiagonal, rotated)
     except np.linalg.LinAlgError:
@@ -277,10 +298,10 @@ def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[n
     return np.maximum(eigenvalues, 0.0), projections
 
 
-def _tridiagonalize(dense: np.ndarray, signal: np.ndarray):
+def _tridiagonalize(dense: np.ndarray):
     """Reduce the Fortran-ordered symmetric ``dense`` (overwritten) to tridiagonal T = QᵀAQ.
 
-    Returns (diagonal of T, off-diagonal of T, QᵀS).
+    Returns (Householder reflectors of Q, their tau, diagonal of T, off-diagonal of T).
     """
     n = dense.shape[0]
     lwork, info = lapack.dsytrd_lwork(n, lower=1)
@@ -288,9 +309,40 @@ def _tridiagonalize(dense: np.ndarray, signal: np.ndarray):
     reflectors, diagonal, offdiagonal, tau, info = lapack.dsytrd(
         dense, lower=1, lwork=int(lwork), overwrite_a=1)
     _check(info, "dsytrd")
-    rotated = signal.copy(order="F")
-    _ormtr_transpose(reflectors, tau, rotated)
-    return diagonal, offdiagonal, rotated
+    return reflectors, tau, diagonal, offdiagonal
+
+
+REUSE_ENTRIES = 4     # tridiagonal reductions kept per process for eigen_projections(reuse=True)
+_REDUCTIONS: OrderedDict = OrderedDict()
+_REDUCTIONS_LOCK = threading.Lock()
+
+
+def _kept_reduction(key: bytes | None):
+    """The kept reduction for ``key`` (now the most recently used), or None."""
+    with _REDUCTIONS_LOCK:
+        found = _REDUCTIONS.get(key) if key is not None else None
+        if found is not None:
+            _REDUCTIONS.move_to_end(key)
+        return found
+
+
+def _keep_reduction(key: bytes, reduction) -> None:
+    """Keep a reduction, dropping the least recently used beyond REUSE_ENTRIES."""
+    with _REDUCTIONS_LOCK:
+        _REDUCTIONS[key] = reduction
+        while len(_REDUCTIONS) > REUSE_ENTRIES:
+            _REDUCTIONS.popitem(last=False)
+
+
+def _matrix_key(matrix: sp.spmatrix) -> bytes:
+    """SHA-256 of a sparse matrix's content (canonical CSR: shape, indptr, indices, data)."""
+    csr = sp.csr_matrix(matrix, dtype=np.float64, copy=True)
+    csr.sum_duplicates()
+    csr.sort_indices()
+    digest = hashlib.sha256(np.array(csr.shape, dtype="<i8").tobytes())
+    for part in (csr.indptr.astype("<i8"), csr.indices.astype("<i8"), csr.data):
+        digest.update(np.ascontiguousarray(part).tobytes())
+    return digest.digest()
 
 
 def _tridiagonal_projections(diagonal, offdiagonal, rotated):

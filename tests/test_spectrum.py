@@ -95,7 +95,8 @@ def test_components_are_solved_block_by_block(monkeypatch):
     sizes = []
     solve = engine._block_eigen_projections
     monkeypatch.setattr(engine, "_block_eigen_projections",
-                        lambda matrix, signal: sizes.append(matrix.shape[0]) or solve(matrix, signal))
+                        lambda matrix, signal, **kw: sizes.append(matrix.shape[0])
+                        or solve(matrix, signal, **kw))
     mesh = with_floating_spheres()
     spec = spectrum(mesh)
     assert sorted(sizes) == sorted([42] * 4 + [len(mesh.vertices) - 4 * 42])
@@ -240,3 +241,28 @@ def test_eigenspace_clusters_are_relative_to_their_own_size():
     # 1e-9 above, although below the old 1e-10·max λ = 1e-5; the top pair split by 100ε of its size.
     assert engine.eigenspace_clusters(values).tolist() == [0, 0, 1, 1, 2, 3, 3]
     assert engine.eigenspace_clusters(np.array([5.0])).tolist() == [0]
+
+
+@pytest.mark.parametrize("convention", ["saucd", "authors"])
+def test_topology_reduction_is_reused_for_a_shared_connectivity(monkeypatch, convention):
+    """Same faces, other coordinates: the second topology spectrum skips the tridiagonal
+    reduction and is bitwise what a fresh solve gives; other operators are never kept."""
+    engine._REDUCTIONS.clear()
+    calls = []
+    reduce = engine._tridiagonalize
+    monkeypatch.setattr(engine, "_tridiagonalize", lambda dense: calls.append(1) or reduce(dense))
+    mesh = bunny(300)
+    moved = trimesh.Trimesh(mesh.vertices + 0.01 * np.random.default_rng(0).standard_normal(
+        mesh.vertices.shape), mesh.faces, process=False)
+    first = engine.compute_spectrum(mesh, "topology", convention=convention)
+    second = engine.compute_spectrum(moved, "topology", convention=convention)
+    assert len(calls) == 1
+    engine._REDUCTIONS.clear()
+    fresh = engine.compute_spectrum(moved, "topology", convention=convention)
+    assert len(calls) == 2
+    assert np.array_equal(second.eigenvalues, fresh.eigenvalues)
+    assert np.array_equal(second.amplitudes, fresh.amplitudes)
+    assert np.array_equal(first.eigenvalues, second.eigenvalues)
+    assert not np.array_equal(first.amplitudes, second.amplitudes)
+    engine.compute_spectrum(moved, "cotan", convention=convention)
+    assert len(engine._REDUCTIONS) == 1
