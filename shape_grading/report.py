@@ -72,6 +72,8 @@ def _with_heldout(table: pd.DataFrame, weights_dir: Path | None, info: dict
         rows = meshes.merge(pred, on=keys, how="left")
         rows["metric"], rows["seconds"] = WEIGHTED, 0.0
         rows["error"] = rows["value"].isna().map({True: "no held-out prediction", False: ""})
+        if "warning" in table.columns:          # the spectra's warnings stay on the saucd rows
+            rows["warning"] = ""
         rest = table[table["metric"] != WEIGHTED]
         return (pd.concat([rest, rows[table.columns]], ignore_index=True),
                 {WEIGHTED: LOOO_LABEL},

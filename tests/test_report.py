@@ -206,10 +206,14 @@ def test_report_has_monotonicity_and_warned_meshes(tiny, tmp_path):
     measured.mkdir()
     table.to_csv(measured / "metrics.csv", index=False)
     (measured / "measure.json").write_text((csv.parent / "measure.json").read_text())
+    weights_dir = tmp_path / "weights"
+    weights_dir.mkdir()
+    table[table.metric == "truth"][["object", "kind", "level", "value"]].to_csv(
+        weights_dir / "heldout_scores.csv", index=False)                # stand-in LOOO output
     index = report(dataset, tmp_path / "report", measured / "metrics.csv", scores_csv,
-                   n_boot=0, progress=False, draw=False)
+                   weights_dir, n_boot=0, progress=False, draw=False)
     cells = pd.read_csv(index.parent / "monotonicity.csv")
-    assert set(cells.metric) == {"truth", "noisy", "random", "saucd"}   # no value: ssfid, weighted
+    assert set(cells.metric) == {"truth", "noisy", "random", "saucd", "saucd_weighted"}
     warned = pd.read_csv(index.parent / "warnings.csv")
     assert len(warned) == 2 * 7 and set(warned.level) == {4}
     page = index.read_text()
