@@ -21,6 +21,15 @@ BIN_RANGE = 0.05         # their bins cover λ' ∈ [−0.05, 0]
 BIN_EPSILON = 1e-10
 
 
+def processed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The arrays their ``trimesh.load(path)`` gives (trimesh's default processing): vertices equal
+    to 8 decimals merged, unreferenced vertices removed, faces renumbered accordingly."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
 def clean_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
     """Faces after Open3D's three clean-ups as their code calls them, and how many were dropped.
 
@@ -30,7 +39,8 @@ def clean_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, in
     3. remove_non_manifold_edges: faces of zero area are dropped, then, repeatedly, at every edge
        with more than two faces the smallest faces are dropped until two remain (ties: the lower
        index goes first). Open3D visits edges in hash order; here they are visited sorted.
-    Vertices are kept (no renumbering), unreferenced ones included.
+    Vertices are kept (no renumbering), unreferenced ones included (after ``processed`` there
+    are none).
     """
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     start = np.argmin(faces, axis=1)

@@ -160,13 +160,15 @@ def check_size(n_vertices: int, max_vertices: int | None = None) -> None:
 def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = None,
                      convention: str = "saucd") -> Spectrum:
     """Spectrum of a mesh, computed without any cache: SPEC §4.4 (``convention="saucd"``) or the
-    authors' steps 1–6 in float64 (``"authors"``, see metrics.authors)."""
+    authors' steps 1–6 in float64 (``"authors"``, see metrics.authors; their trimesh loading
+    merges duplicate vertices and drops unreferenced ones, so N may shrink)."""
     if operator not in OPERATORS:
         raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")
     if convention not in CONVENTIONS:
         raise ValueError(f"unknown SAUCD convention {convention!r}; expected one of {CONVENTIONS}")
     vertices, faces = mesh_arrays(mesh)
     check_size(len(vertices), max_vertices)
+    mesh_faces = faces
     if convention == "saucd":
         faces, dropped = clean_faces(faces)
         eigenvalues, projections = eigen_projections(
@@ -174,7 +176,9 @@ def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = N
             reuse=operator == "topology")
         amplitudes = eigenspace_amplitudes(eigenvalues, projections)
     else:
-        faces, dropped = authors.clean_faces(vertices, faces)
+        vertices, loaded = authors.processed(vertices, faces)
+        faces, dropped = authors.clean_faces(vertices, loaded)
+        dropped += len(mesh_faces) - len(loaded)
         eigenvalues, amplitudes = _indefinite_spectrum(authors.laplacian(vertices, faces, operator),
                                                        vertices, reuse=operator == "topology")
     areas = face_areas(vertices, faces)

@@ -3,6 +3,7 @@ published code gives (tests/fixtures/authors-saucd), dense eigh, and their formu
 from __future__ import annotations
 
 import functools
+import importlib
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,8 @@ import trimesh
 import metrics
 from metrics import authors, saucd, saucd_from_spectra
 from metrics.spectrum import compute_spectrum
+
+engine = importlib.import_module("metrics.spectrum")   # the module (metrics.spectrum is the function)
 from test_spectrum import bunny, with_floating_spheres
 
 FIXTURE = Path(__file__).parent / "fixtures" / "authors-saucd"
@@ -84,17 +87,32 @@ def test_indefinite_operators_match_dense_eigh(operator):
     faces, _ = authors.clean_faces(vertices, mesh.faces)
     matrix = authors.laplacian(vertices, faces, operator)
     values, vectors = scipy.linalg.eigh(matrix.toarray())
-    spec = compute_spectrum((vertices, mesh.faces), operator, convention="authors")
+    eigenvalues, amplitudes = engine._indefinite_spectrum(matrix, vertices)
     scale = np.abs(values).max()
-    assert np.abs(spec.eigenvalues - values).max() <= 1e-12 * scale
+    assert np.abs(eigenvalues - values).max() <= 1e-12 * scale
     if operator == "cotan":
         assert values.max() <= 1e-12 * scale
     else:
         assert values.min() < -1 and values.max() > 1
     labels = np.concatenate([[0], np.cumsum(np.diff(values) > 1e-8 * scale)])
     energy = np.bincount(labels, weights=np.linalg.norm(vectors.T @ vertices, axis=1) ** 2)
-    ours = np.bincount(labels, weights=spec.amplitudes**2)
+    ours = np.bincount(labels, weights=amplitudes**2)
     assert np.allclose(ours, energy, rtol=1e-9, atol=1e-9 * energy.sum())
+
+
+def test_meshes_are_loaded_as_their_trimesh_load_does():
+    """A seam (a vertex split in two) is merged and an unused vertex dropped, as their
+    trimesh.load(path) does, before anything else."""
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    v, f = mesh.vertices, mesh.faces.copy()
+    split = np.vstack([v, v[:1], [[9.0, 9.0, 9.0]]])            # a copy of vertex 0, an unused one
+    seam = np.flatnonzero((f == 0).any(axis=1))[:2]          # two faces now use the copy
+    f[seam] = np.where(f[seam] == 0, len(v), f[seam])
+    seamed = compute_spectrum((split, f), "cotan", convention="authors")
+    whole = compute_spectrum(mesh, "cotan", convention="authors")
+    assert len(seamed.eigenvalues) == len(v)
+    assert np.allclose(seamed.eigenvalues, whole.eigenvalues, rtol=0, atol=1e-9 * np.abs(whole.eigenvalues).max())
+    assert seamed.conditioning.faces_dropped == 0
 
 
 def test_laplacian_formulas_on_two_triangles():
