@@ -15,14 +15,18 @@ engine avoids forming them (all steps are LAPACK, every eigenpair is exact to ro
 ``dormtr`` and ``dbdsqr`` are not wrapped by ``scipy.linalg.lapack``; they are called through
 the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
 Peak memory: one dense N×N float64 array plus O(N) (the dstemr fallback forms an N×N matrix of
-tridiagonal eigenvectors, but only after the dense array is released).
+tridiagonal eigenvectors, but only after the dense array is released); topology operators keep
+up to REUSE_ENTRIES reductions (N×N each) for meshes that share a connectivity.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
+import hashlib
 import os
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,9 +34,11 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.linalg import cython_lapack, lapack
 
-from .laplacian import clean_faces, face_areas, laplacian
+from . import authors
+from .laplacian import OPERATORS, clean_faces, face_areas, laplacian
 from .meshdata import mesh_arrays
 
+CONVENTIONS = ("saucd", "authors")   # SPEC §4, and the authors' published code (metrics.authors)
 DEFAULT_MAX_VERTICES = 20_000
 MAX_VERTICES_ENV = "SHAPE_GRADING_MAX_VERTICES"
 # Measured wall time of spectrum() divided by N³ (N = 4000 bunny, one busy core): see
@@ -41,9 +47,17 @@ SECONDS_PER_CUBED_VERTEX = 1.3e-10
 # Relative shift making T + sI numerically definite for the Cholesky factorization; eigenvalue
 # errors stay O(eps·‖T‖) and a smaller shift keeps the small eigenvectors sharper.
 _CHOLESKY_SHIFT = 1e-9
-# Relative eigenvalue gap below which eigenpairs count as one degenerate eigenspace: far above the
-# solver's round-off (~1e-14·max λ), far below the spacing of distinct eigenvalues of real meshes.
-DEGENERATE_GAP = 1e-10
+# Neighbouring eigenvalues count as one degenerate eigenspace when their gap is at most
+# max(DEGENERATE_ABSOLUTE·max λ, DEGENERATE_RELATIVE·λ) (eigenspace_clusters). Measured with this
+# engine (docs/saucd-conventions.md): exact multiplicities of symmetric meshes (icospheres of 642
+# and 2562 vertices, a subdivided cube, congruent floating spheres; any vertex order) split by at
+# most 232·ε·λ relative to their own size, and by at most 1.2·ε·max λ in the null space; distinct
+# eigenvalues of real meshes are ≥ 13·ε·max λ apart even on the default bone, whose one sliver face
+# makes max λ = 8.2e12 (its smallest gap, 0.023, is resolved: the amplitudes there do not move
+# when the vertices are renumbered).
+_EPS = float(np.finfo(np.float64).eps)
+DEGENERATE_RELATIVE = 4096 * _EPS      # ≈ 9.1e-13, 17× the largest relative split measured
+DEGENERATE_ABSOLUTE = 8 * _EPS         # ≈ 1.8e-15, 6× the largest null-space split measured
 
 
 # Conditioning warnings (issue 10): a face this much smaller than the mean face, or a largest
@@ -56,7 +70,7 @@ WARN_EIGENVALUE_RATIO = 1e4
 class Conditioning:
     """How well posed a spectrum is. ``faces_dropped``: faces removed by ``clean_faces``;
     ``min_face_area_ratio``: smallest face area over the mean face area (after clean-up);
-    ``eigenvalue_ratio``: largest eigenvalue over the median eigenvalue (inf if the median is 0).
+    ``eigenvalue_ratio``: largest |eigenvalue| over the median |eigenvalue| (inf if that is 0).
     """
 
     faces_dropped: int
@@ -65,8 +79,9 @@ class Conditioning:
 
     @classmethod
     def of(cls, faces_dropped: int, min_face_area_ratio: float, eigenvalues: np.ndarray):
-        median = float(np.median(eigenvalues)) if len(eigenvalues) else 0.0
-        ratio = float(eigenvalues[-1]) / median if median > 0 else float("inf")
+        magnitudes = np.abs(eigenvalues)
+        median = float(np.median(magnitudes)) if len(magnitudes) else 0.0
+        ratio = float(magnitudes.max()) / median if median > 0 else float("inf")
         return cls(int(faces_dropped), float(min_face_area_ratio), ratio)
 
     @property
@@ -74,7 +89,8 @@ class Conditioning:
         """Empty when fine, else the reasons the spectrum looks ill-conditioned, '; '-joined."""
         reasons = []
         if self.faces_dropped:
-            reasons.append(f"{self.faces_dropped} degenerate or duplicate faces dropped")
+            plural = "s" if self.faces_dropped > 1 else ""
+            reasons.append(f"{self.faces_dropped} face{plural} dropped by the clean-up")
         if self.min_face_area_ratio < WARN_MIN_FACE_AREA_RATIO:
             reasons.append(f"smallest face {self.min_face_area_ratio:.1e} x mean face area")
         if self.eigenvalue_ratio > WARN_EIGENVALUE_RATIO:
@@ -86,15 +102,18 @@ class Conditioning:
 class Spectrum:
     """Spectrum of a mesh before pruning and normalization.
 
-    ``eigenvalues``: all N eigenvalues of the Laplacian, ascending, ≥ 0 (1/units² for the cotan
-    operator, dimensionless for the topology operator). ``amplitudes``: F_k = ‖u_kᵀ X‖₂ ≥ 0 with
-    X the centred vertex coordinates (units of the mesh), one per eigenvalue. ``conditioning``:
-    diagnostics of the mesh and spectrum (None for a spectrum given by hand).
+    ``eigenvalues``: all N eigenvalues of the Laplacian, ascending (1/units² for the cotan
+    operator, dimensionless for the topology operator). ``amplitudes``: F_k = ‖u_kᵀ X‖₂ ≥ 0, one
+    per eigenvalue. ``conditioning``: diagnostics of the mesh and spectrum (None for a spectrum
+    given by hand). ``convention``: ``"saucd"`` (SPEC §4: λ ≥ 0, X the centred coordinates, high
+    frequencies last) or ``"authors"`` (their operators, λ ≤ 0 for cotan and indefinite for
+    topology, X the raw coordinates, high frequencies first).
     """
 
     eigenvalues: np.ndarray
     amplitudes: np.ndarray
     conditioning: Conditioning | None = None
+    convention: str = "saucd"
 
     def __post_init__(self):
         for name in ("eigenvalues", "amplitudes"):      # private read-only copies: safe to cache
@@ -103,6 +122,8 @@ class Spectrum:
             object.__setattr__(self, name, values)
         if self.eigenvalues.shape != self.amplitudes.shape or self.eigenvalues.ndim != 1:
             raise ValueError("eigenvalues and amplitudes must be 1-D arrays of the same length")
+        if self.convention not in CONVENTIONS:
+            raise ValueError(f"unknown SAUCD convention {self.convention!r}; expected one of {CONVENTIONS}")
 
 
 class MeshTooLarge(ValueError):
@@ -136,26 +157,64 @@ def check_size(n_vertices: int, max_vertices: int | None = None) -> None:
         f"variable {MAX_VERTICES_ENV}")
 
 
-def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = None) -> Spectrum:
-    """Spectrum of a mesh (SPEC §4.4), computed without any cache."""
+def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = None,
+                     convention: str = "saucd") -> Spectrum:
+    """Spectrum of a mesh, computed without any cache: SPEC §4.4 (``convention="saucd"``) or the
+    authors' steps 1–6 in float64 (``"authors"``, see metrics.authors; their trimesh loading
+    merges duplicate vertices and drops unreferenced ones, so N may shrink)."""
+    if operator not in OPERATORS:
+        raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")
+    if convention not in CONVENTIONS:
+        raise ValueError(f"unknown SAUCD convention {convention!r}; expected one of {CONVENTIONS}")
     vertices, faces = mesh_arrays(mesh)
     check_size(len(vertices), max_vertices)
-    faces, dropped = clean_faces(faces)
-    signal = vertices - vertices.mean(axis=0)
-    eigenvalues, projections = eigen_projections(laplacian((vertices, faces), operator), signal)
+    mesh_faces = faces
+    if convention == "saucd":
+        faces, dropped = clean_faces(faces)
+        eigenvalues, projections = eigen_projections(
+            laplacian((vertices, faces), operator), vertices - vertices.mean(axis=0),
+            reuse=operator == "topology")
+        amplitudes = eigenspace_amplitudes(eigenvalues, projections)
+    else:
+        vertices, loaded = authors.processed(vertices, faces)
+        faces, dropped = authors.clean_faces(vertices, loaded)
+        dropped += len(mesh_faces) - len(loaded)
+        eigenvalues, amplitudes = _indefinite_spectrum(authors.laplacian(vertices, faces, operator),
+                                                       vertices, reuse=operator == "topology")
     areas = face_areas(vertices, faces)
     area_ratio = float(areas.min() / areas.mean()) if len(areas) and areas.mean() > 0 else 0.0
-    return Spectrum(eigenvalues, eigenspace_amplitudes(eigenvalues, projections),
-                    Conditioning.of(dropped, area_ratio, eigenvalues))
+    return Spectrum(eigenvalues, amplitudes, Conditioning.of(dropped, area_ratio, eigenvalues),
+                    convention)
+
+
+def _indefinite_spectrum(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) and eigenspace amplitudes of any symmetric sparse matrix with the
+    exact PSD engine: it solves M = sI − matrix, s ≥ λ_max by Gershgorin (s = 0 for a negative
+    semidefinite Laplacian), so λ = s − μ; degenerate eigenspaces are grouped on μ, the spectrum
+    the solver saw."""
+    matrix = sp.csr_matrix(matrix)
+    diagonal = matrix.diagonal()
+    rows = np.asarray(abs(matrix).sum(axis=1)).ravel() - np.abs(diagonal) + diagonal
+    shift = max(float(rows.max()) if len(rows) else 0.0, 0.0)
+    shifted = (sp.identity(matrix.shape[0], format="csr") * shift - matrix).tocsr()
+    values, projections = eigen_projections(shifted, signal, reuse)
+    amplitudes = eigenspace_amplitudes(values, projections)
+    return (shift - values)[::-1], amplitudes[::-1]
 
 
 def eigenspace_clusters(eigenvalues: np.ndarray) -> np.ndarray:
-    """Cluster label (0, 1, ...) per eigenvalue (ascending): equal labels mark eigenvalues that
-    count as one degenerate eigenspace (neighbours closer than DEGENERATE_GAP·max λ)."""
-    if len(eigenvalues) < 2:
-        return np.zeros(len(eigenvalues), dtype=np.int64)
-    gap = DEGENERATE_GAP * max(float(eigenvalues[-1]), np.finfo(float).tiny)
-    return np.concatenate([[0], np.cumsum(np.diff(eigenvalues) > gap)])
+    """Cluster label (0, 1, ...) per eigenvalue (ascending, ≥ 0, of the matrix the solver saw):
+    equal labels mark eigenvalues that count as one degenerate eigenspace, i.e. neighbours whose
+    gap is at most max(DEGENERATE_ABSOLUTE·max λ, DEGENERATE_RELATIVE·λ): equal to within the
+    dense solver's round-off relative to their own size, plus an absolute floor of a few ε·‖L‖
+    for eigenvalues at zero. One huge eigenvalue (a sliver face) no longer merges the spectrum."""
+    values = np.asarray(eigenvalues, dtype=np.float64)
+    if len(values) < 2:
+        return np.zeros(len(values), dtype=np.int64)
+    floor = DEGENERATE_ABSOLUTE * max(float(np.abs(values).max()), np.finfo(float).tiny)
+    tolerance = np.maximum(floor, DEGENERATE_RELATIVE * np.abs(values[1:]))
+    return np.concatenate([[0], np.cumsum(np.diff(values) > tolerance)])
 
 
 def eigenspace_amplitudes(eigenvalues: np.ndarray, projections: np.ndarray) -> np.ndarray:
@@ -174,8 +233,10 @@ def eigenspace_amplitudes(eigenvalues: np.ndarray, projections: np.ndarray) -> n
     return np.sqrt(energy / size)[cluster]
 
 
-def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | None = None) -> Spectrum:
-    """Spectrum of a mesh (SPEC §4.4), through the on-disk cache when one is configured.
+def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | None = None,
+             convention: str = "saucd") -> Spectrum:
+    """Spectrum of a mesh (SPEC §4.4, or the authors' convention), through the on-disk cache when
+    one is configured.
 
     Cache folder: ``cache_dir``, else env SHAPE_GRADING_CACHE, else no cache.
     Vertex limit: ``max_vertices``, else env SHAPE_GRADING_MAX_VERTICES, else 20,000.
@@ -184,25 +245,31 @@ def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | 
 
     cache = shared_cache(cache_dir)
     if cache is None:
-        return compute_spectrum(mesh, operator, max_vertices)
-    return cache.get_or_compute(mesh, operator, max_vertices)
+        return compute_spectrum(mesh, operator, max_vertices, convention)
+    return cache.get_or_compute(mesh, operator, max_vertices, convention)
 
 
-def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """All eigenvalues (ascending, negatives clipped to 0) of a symmetric sparse matrix and the
     projections UᵀS of the signal S (N, k) on its orthonormal eigenvectors U, shape (N, k).
 
     A matrix that is block diagonal (a mesh of several connected components, such as a surface
     with floating outlier spheres) is solved block by block: the eigenpairs of a block diagonal
     matrix are exactly those of its blocks, and the cost drops from N³ to Σ Nᵢ³.
+
+    ``reuse=True`` (topology operators, which depend on the faces only) keeps the tridiagonal
+    reduction of each block in memory (at most REUSE_ENTRIES, keyed by the matrix content): a
+    later mesh with the same connectivity but other coordinates skips the O(N³) step, with
+    results bitwise equal to a fresh solve (the same LAPACK calls on the same numbers).
     """
     n_blocks, labels = csgraph.connected_components(matrix, directed=False)
     if n_blocks == 1:
-        return _block_eigen_projections(matrix, signal)
+        return _block_eigen_projections(matrix, signal, reuse=reuse)
     order = np.argsort(labels, kind="stable")
     starts = np.searchsorted(labels[order], np.arange(n_blocks + 1))
     matrix = sp.csr_matrix(matrix)
-    parts = [_block_eigen_projections(matrix[idx][:, idx], signal[idx])
+    parts = [_block_eigen_projections(matrix[idx][:, idx], signal[idx], reuse=reuse)
              for idx in (order[a:b] for a, b in zip(starts[:-1], starts[1:]))]
     eigenvalues = np.concatenate([values for values, _ in parts])
     projections = np.concatenate([proj for _, proj in parts])
@@ -210,15 +277,24 @@ def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarr
     return eigenvalues[ascending], projections[ascending]
 
 
-def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
+                              ) -> tuple[np.ndarray, np.ndarray]:
     """eigen_projections of one connected block (dense LAPACK path)."""
     n = matrix.shape[0]
     signal = np.asfortranarray(signal, dtype=np.float64)
     if n == 1:
-        return np.zeros(1), signal.copy()
-    dense = matrix.toarray().T          # symmetric, so the transposed view is Fortran-ordered
-    diagonal, offdiagonal, rotated = _tridiagonalize(dense, signal)
-    del dense                           # the N×N array is no longer needed
+        return np.maximum(matrix.toarray()[0], 0.0), signal.copy()
+    key = _matrix_key(matrix) if reuse else None
+    reduction = _kept_reduction(key)
+    if reduction is None:
+        # symmetric, so the transposed view is Fortran-ordered; overwritten by the reflectors
+        reduction = _tridiagonalize(matrix.toarray().T)
+        if reuse:
+            _keep_reduction(key, reduction)
+    reflectors, tau, diagonal, offdiagonal = reduction
+    rotated = signal.copy(order="F")
+    _ormtr_transpose(reflectors, tau, rotated)
+    del reflectors, reduction             # the N×N array is no longer needed (unless kept)
     try:
         eigenvalues, projections = _tridiagonal_projections(diagonal, offdiagonal, rotated)
     except np.linalg.LinAlgError:
@@ -226,10 +302,10 @@ def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[n
     return np.maximum(eigenvalues, 0.0), projections
 
 
-def _tridiagonalize(dense: np.ndarray, signal: np.ndarray):
+def _tridiagonalize(dense: np.ndarray):
     """Reduce the Fortran-ordered symmetric ``dense`` (overwritten) to tridiagonal T = QᵀAQ.
 
-    Returns (diagonal of T, off-diagonal of T, QᵀS).
+    Returns (Householder reflectors of Q, their tau, diagonal of T, off-diagonal of T).
     """
     n = dense.shape[0]
     lwork, info = lapack.dsytrd_lwork(n, lower=1)
@@ -237,9 +313,40 @@ def _tridiagonalize(dense: np.ndarray, signal: np.ndarray):
     reflectors, diagonal, offdiagonal, tau, info = lapack.dsytrd(
         dense, lower=1, lwork=int(lwork), overwrite_a=1)
     _check(info, "dsytrd")
-    rotated = signal.copy(order="F")
-    _ormtr_transpose(reflectors, tau, rotated)
-    return diagonal, offdiagonal, rotated
+    return reflectors, tau, diagonal, offdiagonal
+
+
+REUSE_ENTRIES = 4     # tridiagonal reductions kept per process for eigen_projections(reuse=True)
+_REDUCTIONS: OrderedDict = OrderedDict()
+_REDUCTIONS_LOCK = threading.Lock()
+
+
+def _kept_reduction(key: bytes | None):
+    """The kept reduction for ``key`` (now the most recently used), or None."""
+    with _REDUCTIONS_LOCK:
+        found = _REDUCTIONS.get(key) if key is not None else None
+        if found is not None:
+            _REDUCTIONS.move_to_end(key)
+        return found
+
+
+def _keep_reduction(key: bytes, reduction) -> None:
+    """Keep a reduction, dropping the least recently used beyond REUSE_ENTRIES."""
+    with _REDUCTIONS_LOCK:
+        _REDUCTIONS[key] = reduction
+        while len(_REDUCTIONS) > REUSE_ENTRIES:
+            _REDUCTIONS.popitem(last=False)
+
+
+def _matrix_key(matrix: sp.spmatrix) -> bytes:
+    """SHA-256 of a sparse matrix's content (canonical CSR: shape, indptr, indices, data)."""
+    csr = sp.csr_matrix(matrix, dtype=np.float64, copy=True)
+    csr.sum_duplicates()
+    csr.sort_indices()
+    digest = hashlib.sha256(np.array(csr.shape, dtype="<i8").tobytes())
+    for part in (csr.indptr.astype("<i8"), csr.indices.astype("<i8"), csr.data):
+        digest.update(np.ascontiguousarray(part).tobytes())
+    return digest.digest()
 
 
 def _tridiagonal_projections(diagonal, offdiagonal, rotated):

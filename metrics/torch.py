@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from .laplacian import laplacian
-from .saucd import PRUNE_PER_VERTICES, grid_brackets, merged_order, pruned
+from .saucd import grid_brackets, kept_count, merged_order, pruned
 from .spectrum import check_size, compute_spectrum, eigenspace_clusters
 from .weights import KNOTS, N_KNOTS, validate_weights
 
@@ -73,7 +73,7 @@ class SAUCDLoss(nn.Module):
         eigenvalues, eigenvectors = topology_eigenbasis(faces, n)
         clusters = eigenspace_clusters(eigenvalues)
         self.n_vertices = n
-        self.kept = n - n // PRUNE_PER_VERTICES                  # SPEC §4.5 pruning
+        self.kept = kept_count(n)                                # SPEC §4.5 pruning
         # Buffers follow .to(); none is persistent: all are derived from the constructor's
         # arguments, and a model that holds this loss should not save an N×N basis.
         buffers = {"eigenvalues": torch.from_numpy(eigenvalues), "eigenvectors": torch.from_numpy(eigenvectors),

@@ -21,7 +21,7 @@ import sys
 import time
 
 from .errors import ShapeGradingError
-from .measure import SAUCD_OPERATORS, UNAVAILABLE, _error_text, _options, parse_metrics
+from .measure import UNAVAILABLE, _error_text, _options, parse_metrics, saucd_spectrum
 
 # One phrase per metric for the table (the registry's ``description`` has the full definition).
 SUMMARY = {
@@ -71,29 +71,39 @@ def spectral_mesh(mesh, resolution: int | None, max_vertices: int | None, label:
 
 
 def _spectra(mesh, operators, given, cache_dir, max_vertices, bar) -> dict:
-    """operator → Spectrum, or an error string where it failed (``given`` ones are kept)."""
+    """(operator, convention) → Spectrum, or an error string where it failed (``given`` ones are
+    kept)."""
     import metrics
 
     out = dict(given or {})
-    for op in operators:
-        if op not in out:
-            bar.set_postfix_str(f"{op} spectrum of {len(mesh.vertices)} vertices")
+    for op, convention in operators:
+        if (op, convention) not in out:
+            bar.set_postfix_str(f"{_spectrum_label((op, convention))} spectrum of "
+                                f"{len(mesh.vertices)} vertices")
             try:
-                out[op] = metrics.spectrum(mesh, op, cache_dir=cache_dir, max_vertices=max_vertices)
+                out[op, convention] = metrics.spectrum(mesh, op, cache_dir=cache_dir,
+                                                       max_vertices=max_vertices,
+                                                       convention=convention)
             except Exception as exc:
-                out[op] = _error_text(exc)
+                out[op, convention] = _error_text(exc)
         bar.update(1)
     return out
+
+
+def _spectrum_label(kind: tuple[str, str]) -> str:
+    """'cotan', 'topology', 'cotan (authors)', ...: an (operator, convention) for people."""
+    operator, convention = kind
+    return operator if convention == "saucd" else f"{operator} ({convention})"
 
 
 def _diagnostics(mesh, spec_mesh, spectra: dict) -> dict:
     vertices = {len(s.eigenvalues) for s in spectra.values() if not isinstance(s, str)}
     conditioning = {}
-    for op, s in spectra.items():
+    for kind, s in spectra.items():
         if isinstance(s, str) or s.conditioning is None:
             continue
         c = s.conditioning
-        conditioning[op] = {"faces_dropped": c.faces_dropped,
+        conditioning[_spectrum_label(kind)] = {"faces_dropped": c.faces_dropped,
                             "min_face_area_ratio": c.min_face_area_ratio,
                             "eigenvalue_ratio": c.eigenvalue_ratio, "warning": c.warning}
     spectral = len(spec_mesh.vertices) if spec_mesh is not None else (
@@ -106,7 +116,8 @@ def score_pair(test, reference, names, options, resolution=None, max_vertices=No
                cache_dir=None, reference_spectra=None, progress=False) -> dict:
     """The :func:`compare` result for two validated ``Trimesh`` meshes.
 
-    ``options``: metric → keyword options; ``reference_spectra``: operator → Spectrum (or error
+    ``options``: metric → keyword options; ``reference_spectra``: (operator, convention) →
+    Spectrum (or error
     string) already computed for the reference at the spectral resolution. A metric that fails
     gets ``None`` and its error; nothing here raises for one metric's sake. ``progress``: a
     progress bar (spectra, then metrics) on stderr."""
@@ -114,7 +125,7 @@ def score_pair(test, reference, names, options, resolution=None, max_vertices=No
     from tqdm import tqdm
 
     spectral = [n for n in names if is_spectral(n)]
-    operators = sorted({SAUCD_OPERATORS[n] for n in spectral if n in SAUCD_OPERATORS})
+    operators = sorted({saucd_spectrum(n) for n in spectral} - {None})
     bar = tqdm(total=2 * len(operators) + len(names), desc="compare", unit="step",
                disable=not progress, file=sys.stderr)
     meshes, spectra, failure = {}, {}, {}
@@ -144,12 +155,12 @@ def score_pair(test, reference, names, options, resolution=None, max_vertices=No
                 pair = tuple(full if meshes[label] is None else meshes[label]
                              for label, full in (("test", test), ("reference", reference)))
                 kwargs["max_vertices"] = max_vertices
-                if name in SAUCD_OPERATORS:
-                    op = SAUCD_OPERATORS[name]
+                kind = saucd_spectrum(name)
+                if kind is not None:
                     for key, label in (("test_spectrum", "test"), ("reference_spectrum", "reference")):
-                        found = spectra[label][op]
+                        found = spectra[label][kind]
                         if isinstance(found, str):
-                            raise RuntimeError(f"{label} {op} spectrum: {found}")
+                            raise RuntimeError(f"{label} {_spectrum_label(kind)} spectrum: {found}")
                         kwargs[key] = found
             values[name] = metric(*pair, **kwargs)
         except Exception as exc:

@@ -31,9 +31,9 @@ from .comparison import is_spectral, score_pair, spectral_mesh, spectral_note
 from .errors import ShapeGradingError
 from .executors import EXECUTORS, default_jobs
 from .fileio import write_json
-from .measure import (CACHE_ENV, SAUCD_OPERATORS, UNAVAILABLE, _error_text, _frame, _options,
-                      _versions, _write_table, failed_cells, kept_cells, parse_metrics,
-                      print_summary, reference_spectra, run_resumable)
+from .measure import (CACHE_ENV, UNAVAILABLE, _error_text, _frame, _options, _versions,
+                      _write_table, failed_cells, kept_cells, parse_metrics, print_summary,
+                      reference_spectra, run_resumable, saucd_spectrum)
 
 COLUMNS = ["name", "test", "reference", "metric", "value", "seconds", "error", "diagnostics"]
 KEY = ["name", "test", "reference", "metric"]
@@ -53,12 +53,12 @@ class PairTask:
     resolution: int | None
     max_vertices: int | None
     cache_dir: Path
-    reference_spectra: dict = field(default_factory=dict)  # operator -> Spectrum or error str
+    reference_spectra: dict = field(default_factory=dict)  # (operator, convention) -> Spectrum or error str
 
-    def operators(self) -> set[str]:
-        return {SAUCD_OPERATORS[n] for n in self.metrics if n in SAUCD_OPERATORS}
+    def operators(self) -> set[tuple[str, str]]:
+        return {saucd_spectrum(n) for n in self.metrics} - {None}
 
-    def reference_call(self, operators: list[str]) -> tuple:
+    def reference_call(self, operators: list) -> tuple:
         prepare = functools.partial(spectral_mesh, resolution=self.resolution,
                                     max_vertices=self.max_vertices,
                                     label="reference mesh")

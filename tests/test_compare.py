@@ -40,7 +40,8 @@ def test_compare_equals_the_registry_calls(files, monkeypatch):
     for label in ("test", "reference"):
         d = result["saucd"][label]
         assert d["vertices"] == d["spectral_vertices"] == 162 and d["faces"] == 320
-        assert set(d["conditioning"]) == {"cotan", "topology"}
+        assert set(d["conditioning"]) == {"cotan", "topology", "cotan (authors)",
+                                          "topology (authors)"}
         assert d["conditioning"]["cotan"]["warning"] == ""
     assert result["saucd"]["resolution"] is None and result["test"] == str(pred)
 

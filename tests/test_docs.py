@@ -65,9 +65,10 @@ def test_the_numbers_the_docs_state_are_the_codes():
             for name in ("saucd", "metrics", "distortions", "tournament")}
     expected = {
         "saucd": [f"[−{laplacian.COT_CLAMP:g}, {laplacian.COT_CLAMP:g}]",
-                  f"{laplacian.AREA_FLOOR:g} · mean(A)", f"{1 / saucd.PRUNE_PER_VERTICES:g} · N",
+                  f"{laplacian.AREA_FLOOR:g} · mean(A)", f"{saucd.PAPER_PRUNE:g} · N",
                   f"{saucd.KNOTS[-1]:g} · k / {saucd.N_KNOTS - 1}",
-                  f"{spectrum.DEGENERATE_GAP:g} · max λ", f"{spectrum.DEFAULT_MAX_VERTICES:,}"],
+                  f"{round(spectrum.DEGENERATE_ABSOLUTE / spectrum._EPS)} ε · max λ",
+                  f"{round(spectrum.DEGENERATE_RELATIVE / spectrum._EPS)} ε · λ", f"{spectrum.DEFAULT_MAX_VERTICES:,}"],
         "metrics": [f"{distance.DEFAULT_SAMPLES:,} unless configured",
                     f"τ = {distance.DEFAULT_TAU:g}·D", f"grid of {volume.DEFAULT_RESOLUTION} cells"],
         "distortions": [f"{sampling.OVERSAMPLE}× as many"],
