@@ -35,6 +35,12 @@ def _clamped_cot(dot: np.ndarray, cross: np.ndarray) -> np.ndarray:
     return np.clip(dot / np.maximum(cross, np.finfo(np.float64).tiny), -COT_CLAMP, COT_CLAMP)
 
 
+def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Angle at every face corner, (M, 3), in radians (0 at a zero-length edge)."""
+    dot, cross, _ = _corner_geometry(vertices, faces)
+    return np.arctan2(cross, dot)
+
+
 def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Cotangent of the angle at every face corner, (M, 3), clamped to [-1e3, 1e3]."""
     dot, cross, _ = _corner_geometry(vertices, faces)

@@ -24,7 +24,7 @@ import pandas as pd
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from metrics.laplacian import laplacian
+from metrics.laplacian import corner_angles, face_areas, laplacian
 from metrics.spectrum import MAX_VERTICES_ENV, max_vertices_limit
 
 from .errors import ShapeGradingError
@@ -44,12 +44,8 @@ def mesh_quality(mesh) -> dict:
     """The quality record of a ``trimesh.Trimesh`` (module docstring)."""
     v = np.asarray(mesh.vertices, dtype=np.float64)
     f = np.asarray(mesh.faces, dtype=np.int64)
-    corners = v[f]
-    first = np.roll(corners, -1, axis=1) - corners          # edge to the next corner
-    second = np.roll(corners, -2, axis=1) - corners         # edge to the previous corner
-    sine = np.linalg.norm(np.cross(first, second), axis=2)
-    angles = np.degrees(np.arctan2(sine, np.einsum("mcx,mcx->mc", first, second)))
-    areas = 0.5 * sine[:, 0]
+    angles = np.degrees(corner_angles(v, f))
+    areas = face_areas(v, f)
     edges = np.sort(np.stack([f, np.roll(f, -1, axis=1)], axis=2).reshape(-1, 2), axis=1)
     _, uses = np.unique(edges, axis=0, return_counts=True)
     graph = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(v),) * 2)
