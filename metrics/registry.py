@@ -100,8 +100,9 @@ def _saucd_metric(name: str, description: str, operator: str, weighted: bool = F
 
 _DISTANCE = ("samples", "seed")
 _SAUCD = ("cache_dir", "test_spectrum", "reference_spectrum", "max_vertices")
-_AUTHORS = ("the authors' published code (tyluann/SAUCD metrics/SAUCD.py) in float64: |cot|-sum "
-            "operator over √(A_iA_j+1e-10), raw coordinates, their cut, clamped to [0, 2]")
+_AUTHORS = ("the authors' published code (tyluann/SAUCD metrics/SAUCD.py) in float64: raw "
+            "coordinates, their cut, clamped to [0, 2]")
+_AUTHORS_COTAN = "their operator is (|cot α| + |cot β|)/(2√(A_iA_j + 1e-10))"
 _SAMPLING = "30k area-weighted seeded samples per mesh, D = reference bbox diagonal"
 
 METRICS: dict[str, Metric] = {m.name: m for m in [
@@ -130,24 +131,25 @@ METRICS: dict[str, Metric] = {m.name: m for m in [
            "(Clsshapenet_128.pth, user-supplied) on one cubic 128³ grid; unitless",
            _ssfid, ("weights", "resolution")),
     _saucd_metric("saucd",
-                  "SAUCD: area between the unit-area cotan-DLBO spectra (SPEC §4), scale-free, "
+                  "SAUCD: area between the unit-area cotan-DLBO spectra (docs/saucd.md), scale-free, "
                   "in [0, 2]", "cotan"),
     _saucd_metric("saucd_topo",
-                  "SAUCD with the graph (topology) Laplacian D − A (SPEC §4.9), in [0, 2]",
+                  "SAUCD with the graph (topology) Laplacian D − A (docs/saucd.md), in [0, 2]",
                   "topology"),
     _saucd_metric("saucd_weighted",
                   "human-adjusted SAUCD: spectrum difference weighted by 20 learned knot weights "
-                  "(SPEC §4.8; all ones = plain SAUCD)", "cotan", weighted=True),
+                  "(docs/saucd.md; all ones = plain SAUCD)", "cotan", weighted=True),
     _saucd_metric("saucd_lowpass",
                   "robust variant, not the paper's: saucd on the lower half of each spectrum "
                   "(prune=0.5 instead of 0.001)", "cotan", prune=0.5),
-    _saucd_metric("saucd_authors", f"SAUCD as {_AUTHORS}", "cotan", convention="authors"),
+    _saucd_metric("saucd_authors", f"SAUCD as {_AUTHORS}; {_AUTHORS_COTAN}", "cotan",
+                  convention="authors"),
     _saucd_metric("saucd_topo_authors",
                   f"topology SAUCD as {_AUTHORS}; their operator is adjacency + identity",
                   "topology", convention="authors"),
     _saucd_metric("saucd_weighted_authors",
-                  f"weighted SAUCD as {_AUTHORS}; their 20 piecewise-constant bins over "
-                  "λ' ∈ [−0.05, 0], |w| (their .pth checkpoints or a weights JSON)",
+                  f"weighted SAUCD as {_AUTHORS}; {_AUTHORS_COTAN}; their 20 piecewise-constant "
+                  "bins over λ' ∈ [−0.05, 0], |w| (their .pth checkpoints or a weights JSON)",
                   "cotan", weighted=True, convention="authors"),
 ]}
 

@@ -35,6 +35,11 @@ SUMMARY = {
     "saucd_topo": "difference of the connectivity spectra, 0..2",
     "saucd_weighted": "SAUCD weighted by frequency weights learned from people (all ones "
                       "without --saucd-weights)",
+    "saucd_lowpass": "SAUCD of the lower half of each spectrum (robust, not the paper's), 0..2",
+    "saucd_authors": "SAUCD as the authors' published code computes it, 0..2",
+    "saucd_topo_authors": "the authors' connectivity SAUCD (adjacency + identity), 0..2",
+    "saucd_weighted_authors": "the authors' weighted SAUCD, their 20 frequency bins (all ones "
+                              "without --saucd-weights)",
 }
 FORMATS = ("table", "json", "csv")
 
