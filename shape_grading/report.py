@@ -1,9 +1,10 @@
 """``shape-grading report``: correlation tables, figures and ``index.html`` (SPEC §7, §8).
 
-Inputs: the dataset folder, the measure table (default: where ``measure`` or ``run`` put it, see
-:func:`shape_grading.run.measure_table_for`), the
-human scores (default ``DATASET/human/human_scores.csv``) and optionally the ``train-weights``
-folder holding ``heldout_scores.csv`` (default ``DATASET/weights`` when it exists).
+Inputs: the dataset folder, the measure table, the human scores and optionally the
+``train-weights`` folder holding ``heldout_scores.csv``. Each defaults to where the single
+commands or ``run`` put it (:func:`shape_grading.run.pipeline_path`): ``DATASET/measure/
+metrics.csv``, ``DATASET/human/human_scores.csv`` and ``DATASET/weights``, or ``OUT/...`` for a
+dataset that ``run`` built in ``OUT/dataset``.
 
 The ``saucd_weighted`` row uses only held-out predictions: with a ``heldout_scores.csv`` the
 measure table's values are replaced by the leave-one-object-out ones (row label
@@ -131,13 +132,12 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     started = time.perf_counter()
     ds = Dataset(dataset)
     out = Path(out)
-    if measure is None:
-        from .run import measure_table_for
-        measure = measure_table_for(ds.root)
-    measure = Path(measure)
-    scores = Path(scores) if scores else ds.root / "human" / "human_scores.csv"
-    if weights_dir is None and (ds.root / "weights").is_dir():
-        weights_dir = ds.root / "weights"
+    from .run import MEASURE_TABLE, SCORES_TABLE, WEIGHTS_DIR, pipeline_path
+
+    measure = Path(measure) if measure else pipeline_path(ds.root, MEASURE_TABLE)
+    scores = Path(scores) if scores else pipeline_path(ds.root, SCORES_TABLE)
+    if weights_dir is None and pipeline_path(ds.root, WEIGHTS_DIR).is_dir():
+        weights_dir = pipeline_path(ds.root, WEIGHTS_DIR)
     weights_dir = Path(weights_dir) if weights_dir else None
     info_path = measure.parent / "measure.json"
     info = json.loads(info_path.read_text()) if info_path.is_file() else {}
@@ -392,9 +392,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--measure", help="metrics table (default DATASET/measure/metrics.csv, "
                         "or OUT/measure/metrics.csv for a dataset that 'run' built in OUT/dataset)")
     parser.add_argument("--scores", help="human_scores.csv (default DATASET/human/"
-                        "human_scores.csv)")
+                        "human_scores.csv, or OUT/human/human_scores.csv for a dataset that "
+                        "'run' built)")
     parser.add_argument("--weights-dir", help="train-weights output folder with "
-                        f"{HELDOUT_FILE} (default DATASET/weights if present)")
+                        f"{HELDOUT_FILE} (default DATASET/weights if present, or OUT/weights "
+                        "for a dataset that 'run' built)")
     parser.add_argument("--out", required=True, help="report folder")
     parser.add_argument("--bootstrap", type=int, default=1000,
                         help="bootstrap replicates (default 1000; 0 = no intervals)")

@@ -35,23 +35,23 @@ from .train import DEFAULT_EPSILON, HELDOUT_FILE
 
 STATE_FILE = "run-state.json"
 MEASURE_TABLE = Path("measure", "metrics.csv")  # under OUT
+SCORES_TABLE = Path("human", "human_scores.csv")  # under OUT
+WEIGHTS_DIR = Path("weights")                     # under OUT
 SOURCE_FILE = "source.json"  # which judgment database state the scores were computed from
 PROFILES = {"quick": {"subjects": 4, "bootstrap": 200},
             "default": {"subjects": 12, "bootstrap": 1000},
             "paper": {"subjects": 12, "bootstrap": 1000}}
 
 
-def measure_table_for(dataset) -> Path:
-    """The metrics table of a dataset folder, where the pipeline puts it.
-
-    ``DATASET/measure/metrics.csv`` (what ``measure`` writes by default) when it exists; else, for
-    a dataset that ``run`` built (``OUT/dataset`` beside ``OUT/run-state.json``), the table ``run``
-    writes, ``OUT/measure/metrics.csv``; else ``DATASET/measure/metrics.csv`` (absent).
+def pipeline_path(dataset, relative) -> Path:
+    """Where a pipeline output of a dataset folder is: ``DATASET/relative`` (where the single
+    commands write by default) when it exists; else, for a dataset that ``run`` built
+    (``OUT/dataset`` beside ``OUT/run-state.json``), ``OUT/relative`` when that exists; else
+    ``DATASET/relative`` (absent). ``relative`` is e.g. MEASURE_TABLE, SCORES_TABLE, WEIGHTS_DIR.
     """
     root = Path(dataset)
-    own = root / "measure" / "metrics.csv"
-    runs = root.parent / MEASURE_TABLE
-    if not own.is_file() and (root.parent / STATE_FILE).is_file() and runs.is_file():
+    own, runs = root / relative, root.parent / relative
+    if not own.exists() and (root.parent / STATE_FILE).is_file() and runs.exists():
         return runs
     return own
 

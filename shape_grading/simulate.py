@@ -7,7 +7,7 @@ In a pair it picks the mesh with the larger *latent quality + Gaussian noise*:
 - ``oracle="levels"``: quality = −level (a milder distortion is better);
 - ``oracle=METRIC``: quality = the metric's goodness from a ``measure`` table (−value for
   lower-is-better metrics, else value); by default the table ``measure`` or ``run`` wrote for the
-  dataset (:func:`shape_grading.run.measure_table_for`). A name neither in that table nor in the
+  dataset (:func:`shape_grading.run.pipeline_path`). A name neither in that table nor in the
   metrics registry is refused first, with a "did you mean" hint.
 
 The quality is standardized per object (z-score over its meshes), so ``noise`` is in units of
@@ -63,9 +63,9 @@ def check_oracle(oracle: str, table_metrics=()) -> None:
 def latent_quality(dataset: Dataset, oracle: str = "levels", measure=None) -> dict[str, dict[str, float]]:
     """Per object, mesh name → standardized quality (mean 0, population std 1)."""
     if oracle != "levels":
-        from .run import measure_table_for
+        from .run import MEASURE_TABLE, pipeline_path
 
-        measure = Path(measure) if measure else measure_table_for(dataset.root)
+        measure = Path(measure) if measure else pipeline_path(dataset.root, MEASURE_TABLE)
         table = read_measure_table(measure) if measure.is_file() else None
         check_oracle(oracle, () if table is None else set(table["metric"]))
         if table is None:

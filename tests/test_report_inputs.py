@@ -1,6 +1,8 @@
 """Scores that would silently skew the report: an object without scores, duplicate rows."""
 from __future__ import annotations
 
+import json
+
 import pandas as pd
 import pytest
 
@@ -62,3 +64,24 @@ def test_duplicate_score_rows_are_an_error_naming_the_rows(scored, tmp_path):
                                                 rf"\(rows 2, {n + 2}\); "):
         report(dataset, tmp_path / "report", csv, doubled, n_boot=0, progress=False, draw=False)
     assert not (tmp_path / "report").exists()
+
+
+def test_report_finds_the_outputs_where_run_writes_them(scored, tmp_path):
+    """``run`` builds into OUT/dataset and writes measure, human scores and weights under OUT."""
+    import shutil
+
+    from shape_grading.fileio import write_json
+    from shape_grading.run import MEASURE_TABLE, SCORES_TABLE, STATE_FILE, WEIGHTS_DIR
+
+    dataset, csv, scores_csv = scored
+    out = tmp_path / "out"
+    shutil.copytree(dataset, out / "dataset")
+    for source, target in ((csv, MEASURE_TABLE), (scores_csv, SCORES_TABLE)):
+        shutil.copytree(source.parent, (out / target).parent)  # with measure.json beside it
+    (out / WEIGHTS_DIR).mkdir()
+    write_json(out / STATE_FILE, {})
+    report(out / "dataset", out / "report", n_boot=0, progress=False, draw=False)
+    summary = json.loads((out / "report" / "report.json").read_text())
+    assert summary["measure"] == str(out / MEASURE_TABLE)
+    assert summary["scores"] == str(out / SCORES_TABLE)
+    assert summary["weights_dir"] == str(out / WEIGHTS_DIR)
