@@ -17,6 +17,7 @@ Batches (``--pairs``) are in :mod:`shape_grading.pairs`.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
@@ -42,6 +43,18 @@ SUMMARY = {
                               "without --saucd-weights)",
 }
 FORMATS = ("table", "json", "csv")
+
+
+def strict_json(value):
+    """``value`` with every non-finite float (an infinite eigenvalue ratio) as None, so that
+    ``json.dumps`` writes standard JSON (null) rather than ``Infinity``."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    return value
 
 
 def summary(name: str) -> str:
@@ -320,7 +333,7 @@ def main(args) -> int:
         raise ShapeGradingError("--out, --jobs, --executor and --scheduler are for --pairs batches")
     result = compare(args.test, args.reference, args.metrics, progress=True, **settings)
     if args.format == "json":
-        print(json.dumps(result, indent=2))
+        print(json.dumps(strict_json(result), indent=2, allow_nan=False))
     elif args.format == "csv":
         sys.stdout.write(csv_text(result))
     else:

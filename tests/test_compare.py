@@ -77,6 +77,27 @@ def test_cli_table_json_csv(files, capsys):
     assert lines[0] == "metric,lower_is_better,value,error,meaning" and len(lines) == 3
 
 
+def test_cli_json_is_standard_json_when_a_ratio_is_infinite(files, capsys, monkeypatch):
+    """A median eigenvalue of 0 makes the conditioning ratio infinite: written as null."""
+    from shape_grading import comparison
+
+    pred, gt, _, _ = files
+    real = comparison.compare
+
+    def with_infinite_ratio(*args, **kwargs):
+        result = real(*args, **kwargs)
+        result["saucd"]["test"]["conditioning"]["cotan"]["eigenvalue_ratio"] = float("inf")
+        return result
+
+    monkeypatch.setattr(comparison, "compare", with_infinite_ratio)
+    assert cli_main(["compare", str(pred), str(gt), "--metrics", "saucd", "--format", "json"]) == 0
+    text = capsys.readouterr().out
+    assert "Infinity" not in text
+    doc = json.loads(text, parse_constant=lambda name: pytest.fail(f"non-standard {name}"))
+    assert doc["saucd"]["test"]["conditioning"]["cotan"]["eigenvalue_ratio"] is None
+    assert doc["values"]["saucd"] == real(pred, gt, "saucd")["values"]["saucd"]
+
+
 @pytest.mark.parametrize("content, reason", [
     ("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", "non-finite"),
     ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no faces"),
