@@ -119,7 +119,10 @@ def _check_gates(recipe: Recipe, refs: dict[str, dict]) -> list[str]:
     return warnings
 
 
-def _make_distorted(task: dict) -> dict:
+def make_distorted(task: dict) -> dict:
+    """Worker task: write one distorted mesh; ``task`` has ``reference`` (path), ``kind``,
+    ``level``, ``seed``, ``params``, ``name`` and ``out`` (path). Returns its dataset record
+    fields (vertices, faces, noop, sha256, quality)."""
     reference = load_mesh(task["reference"])
     result = distortions.apply(reference, task["kind"], task["level"], task["seed"], task["params"])
     noop = bool(result.metadata.get("noop", False))
@@ -158,10 +161,10 @@ def _run(pool: ProcessPoolExecutor | None, calls: list[tuple], on_done, desc: st
     try:
         if pool is None:
             for label, fn, args in calls:
-                on_done(label, _call(label, fn, args))
+                on_done(label, labelled_call(label, fn, args))
                 bar.update()
             return
-        futures = {pool.submit(_call, label, fn, args): label for label, fn, args in calls}
+        futures = {pool.submit(labelled_call, label, fn, args): label for label, fn, args in calls}
         try:
             for future in as_completed(futures):
                 on_done(futures[future], future.result())
@@ -174,7 +177,9 @@ def _run(pool: ProcessPoolExecutor | None, calls: list[tuple], on_done, desc: st
         bar.close()
 
 
-def _call(label: str, fn, args):
+def labelled_call(label: str, fn, args):
+    """``fn(*args)``; an error from deep inside a mesh library becomes a ShapeGradingError naming
+    ``label`` (the output it was making)."""
     try:
         return fn(*args)
     except ShapeGradingError:
@@ -281,7 +286,7 @@ def _distorted_work(out, recipe, software, previous, done) -> dict[str, tuple[di
                 task = {"reference": str(out / ref["path"]), "out": str(out / rel), "name": name,
                         "kind": kind, "level": level, "params": params,
                         "seed": stream_seed(recipe.seed, name)}
-                todo[rel] = (record, (_make_distorted, task))
+                todo[rel] = (record, (make_distorted, task))
     return todo
 
 

@@ -22,7 +22,7 @@ import yaml
 
 import distortions
 
-from .build import _call, _make_distorted, stream_seed
+from .build import labelled_call, make_distorted, stream_seed
 from .dataset import mesh_name
 from .errors import ShapeGradingError
 from .manifest import Recipe, _Checker, resolve
@@ -55,7 +55,7 @@ def distort(mesh, kind: str, level: int, out, seed: int | None = None, name: str
     full = mesh_name(name or Path(mesh).stem, kind, level)
     task = {"reference": str(mesh), "out": str(out), "name": full, "kind": kind, "level": level,
             "params": resolved, "seed": stream_seed(base_seed, full)}
-    record = _call(full, _make_distorted, (task,))  # build's own worker and error wrapping
+    record = labelled_call(full, make_distorted, (task,))  # build's own worker and error wrapping
     return {"name": full, "kind": kind, "level": level, "params": resolved, "seed": base_seed,
             **record}
 

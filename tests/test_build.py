@@ -69,7 +69,7 @@ def test_cli_build_into_fresh_folder_is_byte_identical_with_two_jobs(quick_datas
 def _spy(monkeypatch, stop_after=None):
     """Count calls of the per-mesh worker; raise KeyboardInterrupt on call ``stop_after + 1``."""
     calls = []
-    real = build_module._make_distorted
+    real = build_module.make_distorted
 
     def wrapper(task):
         if stop_after is not None and len(calls) == stop_after:
@@ -77,7 +77,7 @@ def _spy(monkeypatch, stop_after=None):
         calls.append(task["name"])
         return real(task)
 
-    monkeypatch.setattr(build_module, "_make_distorted", wrapper)
+    monkeypatch.setattr(build_module, "make_distorted", wrapper)
     return calls
 
 
