@@ -16,7 +16,8 @@ engine avoids forming them (all steps are LAPACK, every eigenpair is exact to ro
 the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
 Peak memory: one dense N×N float64 array plus O(N) (the dstemr fallback forms an N×N matrix of
 tridiagonal eigenvectors, but only after the dense array is released); topology operators keep
-up to REUSE_ENTRIES reductions (N×N each) for meshes that share a connectivity.
+up to REUSE_ENTRIES reductions (N×N each), at most REUSE_BYTES in all, for meshes that share a
+connectivity.
 """
 
 from __future__ import annotations
@@ -259,7 +260,8 @@ def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = Fal
     matrix are exactly those of its blocks, and the cost drops from N³ to Σ Nᵢ³.
 
     ``reuse=True`` (topology operators, which depend on the faces only) keeps the tridiagonal
-    reduction of each block in memory (at most REUSE_ENTRIES, keyed by the matrix content): a
+    reduction of each block in memory (at most REUSE_ENTRIES and REUSE_BYTES in all, keyed by the
+    matrix content): a
     later mesh with the same connectivity but other coordinates skips the O(N³) step, with
     results bitwise equal to a fresh solve (the same LAPACK calls on the same numbers).
     """
@@ -317,6 +319,7 @@ def _tridiagonalize(dense: np.ndarray):
 
 
 REUSE_ENTRIES = 4     # tridiagonal reductions kept per process for eigen_projections(reuse=True)
+REUSE_BYTES = 1.5e9   # ... and their memory in all: two 9,000-vertex reductions, no 20,000 one
 _REDUCTIONS: OrderedDict = OrderedDict()
 _REDUCTIONS_LOCK = threading.Lock()
 
@@ -331,11 +334,18 @@ def _kept_reduction(key: bytes | None):
 
 
 def _keep_reduction(key: bytes, reduction) -> None:
-    """Keep a reduction, dropping the least recently used beyond REUSE_ENTRIES."""
+    """Keep a reduction, dropping the least recently used beyond REUSE_ENTRIES or REUSE_BYTES
+    (a reduction larger than REUSE_BYTES is not kept)."""
     with _REDUCTIONS_LOCK:
         _REDUCTIONS[key] = reduction
-        while len(_REDUCTIONS) > REUSE_ENTRIES:
+        while _REDUCTIONS and (len(_REDUCTIONS) > REUSE_ENTRIES
+                               or sum(_nbytes(r) for r in _REDUCTIONS.values()) > REUSE_BYTES):
             _REDUCTIONS.popitem(last=False)
+
+
+def _nbytes(reduction) -> int:
+    """Memory of a kept reduction (reflectors, tau, diagonal, off-diagonal), in bytes."""
+    return sum(array.nbytes for array in reduction)
 
 
 def _matrix_key(matrix: sp.spmatrix) -> bytes:

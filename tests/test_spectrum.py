@@ -266,3 +266,18 @@ def test_topology_reduction_is_reused_for_a_shared_connectivity(monkeypatch, con
     assert not np.array_equal(first.amplitudes, second.amplitudes)
     engine.compute_spectrum(moved, "cotan", convention=convention)
     assert len(engine._REDUCTIONS) == 1
+
+
+def test_kept_reductions_stay_within_their_memory_budget(monkeypatch):
+    """Reductions beyond REUSE_BYTES in all are dropped, oldest first; one larger than the
+    budget is not kept at all (a 20,000-vertex reduction is 3.2 GB)."""
+    engine._REDUCTIONS.clear()
+    block = (np.zeros((100, 100)), np.zeros(99), np.zeros(100), np.zeros(99))
+    size = engine._nbytes(block)
+    monkeypatch.setattr(engine, "REUSE_BYTES", 2.5 * size)
+    for key in (b"a", b"b", b"c"):
+        engine._keep_reduction(key, block)
+    assert list(engine._REDUCTIONS) == [b"b", b"c"]
+    monkeypatch.setattr(engine, "REUSE_BYTES", 0.5 * size)
+    engine._keep_reduction(b"d", block)
+    assert not engine._REDUCTIONS
