@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .laplacian import symmetric_sum
+
 OPERATORS = ("cotan", "topology")
 AREA_EPSILON = 1e-10     # added to A_i·A_j under the square root (units⁴), step 4
 COT_EPSILON = 1e-10      # cot = cos / (√(1 − cos²) + 1e−10), step 3
@@ -120,9 +122,7 @@ def laplacian(vertices: np.ndarray, faces: np.ndarray, operator: str = "cotan") 
     cot = np.minimum(np.abs(cos / (np.sqrt(1 - cos * cos) + COT_EPSILON)), COT_CLAMP)
     i = np.roll(faces, -1, axis=1).ravel()          # the edge opposite corner c joins c+1, c+2
     j = np.roll(faces, -2, axis=1).ravel()
-    low, high = np.minimum(i, j), np.maximum(i, j)
-    upper = sp.coo_matrix((cot.ravel(), (low, high)), shape=(n, n)).tocsr()   # Σ|cot| per edge
-    weights = (upper + upper.T).tocsr()
+    weights = symmetric_sum(i, j, cot.ravel(), n)   # Σ|cot| per edge
     areas = voronoi_areas(vertices, faces)
     rows = np.repeat(np.arange(n), np.diff(weights.indptr))
     weights.data /= 2 * np.sqrt(areas[rows] * areas[weights.indices] + AREA_EPSILON)

@@ -90,7 +90,7 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
 
 
-def _symmetric_sum(i: np.ndarray, j: np.ndarray, values: np.ndarray, n: int) -> sp.csr_matrix:
+def symmetric_sum(i: np.ndarray, j: np.ndarray, values: np.ndarray, n: int) -> sp.csr_matrix:
     """Exactly symmetric (n, n) CSR matrix with values summed per unordered pair {i, j}, i ≠ j."""
     keep = i != j                      # a face with a repeated vertex has no edge there
     low, high = np.minimum(i, j)[keep], np.maximum(i, j)[keep]
@@ -104,7 +104,7 @@ def cotan_edge_weights(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix
     # The edge opposite corner c joins corners c+1 and c+2.
     i = np.roll(faces, -1, axis=1).ravel()
     j = np.roll(faces, -2, axis=1).ravel()
-    weights = _symmetric_sum(i, j, cot.ravel(), len(vertices))
+    weights = symmetric_sum(i, j, cot.ravel(), len(vertices))
     weights.data = 0.5 * np.abs(weights.data)
     return weights
 
@@ -113,7 +113,7 @@ def adjacency(faces: np.ndarray, n: int) -> sp.csr_matrix:
     """0/1 symmetric adjacency matrix of the mesh edges, shape (n, n)."""
     i = faces.ravel()
     j = np.roll(faces, -1, axis=1).ravel()
-    a = _symmetric_sum(i, j, np.ones(len(i)), n)
+    a = symmetric_sum(i, j, np.ones(len(i)), n)
     a.data[:] = 1.0
     return a
 
