@@ -44,9 +44,7 @@ def decimate(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
     import fast_simplification
 
     if len(mesh.faces) <= faces:
-        copy = new_mesh(mesh.vertices, mesh.faces)
-        copy.metadata["noop"] = True
-        return copy
+        return _unchanged(mesh)
     v, f = fast_simplification.simplify(
         np.asarray(mesh.vertices, dtype=np.float64),
         np.asarray(mesh.faces, dtype=np.int64),
@@ -55,6 +53,13 @@ def decimate(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
     result = new_mesh(v, f)
     result.remove_unreferenced_vertices()
     return new_mesh(result.vertices, result.faces)
+
+
+def _unchanged(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """An unchanged copy of ``mesh`` marked ``metadata["noop"] = True``."""
+    copy = new_mesh(mesh.vertices, mesh.faces)
+    copy.metadata["noop"] = True
+    return copy
 
 
 def decimate_vertices(mesh: trimesh.Trimesh, vertices: int) -> trimesh.Trimesh:
@@ -67,9 +72,7 @@ def decimate_vertices(mesh: trimesh.Trimesh, vertices: int) -> trimesh.Trimesh:
     if vertices < 4:
         raise ValueError(f"cannot decimate to {vertices} vertices (at least 4)")
     if len(mesh.vertices) <= vertices:
-        copy = new_mesh(mesh.vertices, mesh.faces)
-        copy.metadata["noop"] = True
-        return copy
+        return _unchanged(mesh)
     faces = 2 * vertices
     while True:
         result = decimate(mesh, faces)

@@ -158,15 +158,20 @@ def check_size(n_vertices: int, max_vertices: int | None = None) -> None:
         f"variable {MAX_VERTICES_ENV}")
 
 
+def check_kind(operator: str, convention: str) -> None:
+    """ValueError unless ``operator`` and ``convention`` name a known spectrum."""
+    if operator not in OPERATORS:
+        raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")
+    if convention not in CONVENTIONS:
+        raise ValueError(f"unknown SAUCD convention {convention!r}; expected one of {CONVENTIONS}")
+
+
 def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = None,
                      convention: str = "saucd") -> Spectrum:
     """Spectrum of a mesh, computed without any cache: SPEC §4.4 (``convention="saucd"``) or the
     authors' steps 1–6 in float64 (``"authors"``, see metrics.authors; their trimesh loading
     merges duplicate vertices and drops unreferenced ones, so N may shrink)."""
-    if operator not in OPERATORS:
-        raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")
-    if convention not in CONVENTIONS:
-        raise ValueError(f"unknown SAUCD convention {convention!r}; expected one of {CONVENTIONS}")
+    check_kind(operator, convention)
     vertices, faces = mesh_arrays(mesh)
     check_size(len(vertices), max_vertices)
     mesh_faces = faces

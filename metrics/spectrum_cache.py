@@ -18,9 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .laplacian import OPERATORS
 from .meshdata import mesh_arrays, mesh_digest
-from .spectrum import CONVENTIONS, Conditioning, Spectrum, check_size, compute_spectrum
+from .spectrum import Conditioning, Spectrum, check_kind, check_size, compute_spectrum
 
 CACHE_ENV = "SHAPE_GRADING_CACHE"
 # Bump when the spectrum definition or engine changes in a way that alters stored values.
@@ -57,10 +56,7 @@ class SpectrumCache:
                        convention: str = "saucd") -> Spectrum:
         """The spectrum of ``mesh`` for ``operator`` and ``convention``, computed at most once
         per content."""
-        if operator not in OPERATORS:
-            raise ValueError(f"unknown Laplacian operator {operator!r}; expected one of {OPERATORS}")
-        if convention not in CONVENTIONS:
-            raise ValueError(f"unknown SAUCD convention {convention!r}; expected one of {CONVENTIONS}")
+        check_kind(operator, convention)
         vertices, faces = mesh_arrays(mesh)
         check_size(len(vertices), max_vertices)
         key = spectrum_key(vertices, faces, operator, convention)
