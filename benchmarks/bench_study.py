@@ -1,6 +1,8 @@
 """Load and fault benchmark of the browser study server (``shape-grading study serve``).
 
-The real server process (uvicorn) on 127.0.0.1 and real HTTP (httpx). Each simulated subject is
+The real server process (uvicorn) on 127.0.0.1 and real HTTP/1.1 (a minimal keep-alive client on
+asyncio streams, :class:`Http`, so that the load client costs little CPU beside the server on
+the same cores; httpx for the one-off calls). Each simulated subject is
 one browser running static/study.js: it loads the page (``/``, its three static files),
 ``GET /api/config``, ``POST /api/subjects``, ``POST /api/sessions``, fetches the reference and
 every stimulus of its session once (``/api/reference/{object}``, ``/api/mesh/{name}``, as the
@@ -9,12 +11,19 @@ page's mesh cache does), then answers ``POST /api/judgments`` for the pair shown
 a lost connection it resynchronises with ``GET /api/state``, as the page does. Choices follow the
 distortion level (the lower level wins), with 10 % random flips.
 
-Two phases, each on a fresh judgment database:
+Three phases, each on a fresh judgment database:
 
-  load   --subjects concurrent subjects: judgments per second (acknowledged judgments over the
-         time from the first judgment sent to the last answer) and the p50 / p95 latency of the
-         judgment POSTs that got a 2xx answer;
-  fault  the same, but the server is killed with SIGKILL once --kill-at of all judgments have
+  load   saturation: --subjects concurrent subjects answering back to back, no pause:
+         judgments per second (acknowledged judgments over the time from the first judgment
+         sent to the last answer) and the p50 / p95 latency of the judgment POSTs that got a 2xx
+         answer;
+  people --people concurrent subjects who think before each choice like people do: a lognormal
+         think time, median THINK_MEDIAN (3 s), sigma THINK_SIGMA (0.7: p5 0.95 s, p95 9.5 s),
+         sent as the judgment's response_ms (so the stored response times are the think times;
+         their median is read back from the database and printed); --people-judgments caps each
+         subject's judgments (default: the whole 84-judgment session);
+  fault  --fault-subjects subjects back to back; the server is killed with SIGKILL once
+         --kill-at of all judgments have
          been acknowledged and restarted on the same database and port; every subject resumes.
          Then: every acknowledged judgment must be in the database exactly once (kept / lost /
          duplicated), no session may be corrupted (replays, complete, positions 0..83, no pair
@@ -22,8 +31,13 @@ Two phases, each on a fresh judgment database:
          restarted server printed) must equal the points counted from the database's judgments,
          and the export's human scores must equal those recomputed from the database.
 
-Usage: python benchmarks/bench_study.py [--subjects 50] [--dataset DIR] [--kill-at 0.5]
-       [--phases load fault] [--work DIR]
+CPU: the server's CPU time (user + system, from /proc/PID/stat) and this client process's (all
+simulated subjects run in one asyncio event loop here) are measured over each phase and
+printed per judgment, so the share of the 2 cores the client took is visible.
+
+Usage: python benchmarks/bench_study.py [--subjects 50] [--people 200] [--fault-subjects 200]
+       [--people-judgments N] [--dataset DIR] [--kill-at 0.5] [--phases load people fault]
+       [--work DIR]
 Without --dataset the quick profile is built (``shape-grading build --profile quick``) in the
 work folder first.
 """
@@ -33,6 +47,7 @@ import argparse
 import asyncio
 import io
 import json
+import math
 import os
 import random
 import re
@@ -54,6 +69,7 @@ import httpx
 HOST = "127.0.0.1"
 PAUSE = 0.05           # between retries while the server is away
 PAGE = ("/", "/static/study.js", "/static/viewer.js", "/static/study.css")
+THINK_MEDIAN, THINK_SIGMA = 3.0, 0.7   # seconds; lognormal think time of the people phase
 TOKEN_LINE = re.compile(r"admin token \(Authorization: Bearer \.\.\.\): (\S+)")
 
 
@@ -144,6 +160,8 @@ class Subject:
     transport_errors: int = 0
     first_sent: float | None = None
     last_answer: float | None = None
+    think: bool = False               # pause like a person before each choice
+    max_judgments: int | None = None  # stop after this many acknowledged judgments
 
 
 class Shared:
@@ -162,7 +180,79 @@ class ServerError(AssertionError):
     """The server answered 5xx or something the page could not handle."""
 
 
-async def _retrying(subject: Subject, shared: Shared, send) -> httpx.Response:
+class Answer:
+    """An HTTP answer: status, body, and the request it answers."""
+
+    def __init__(self, method: str, path: str, status_code: int, content: bytes):
+        self.method, self.path, self.status_code, self.content = method, path, status_code, content
+
+    @property
+    def is_success(self) -> bool:
+        return 200 <= self.status_code < 300
+
+    @property
+    def text(self) -> str:
+        return self.content.decode("utf-8", "replace")
+
+    def json(self):
+        return json.loads(self.content)
+
+    def __str__(self) -> str:
+        return f"{self.method} {self.path}: {self.status_code} {self.text[:300]}"
+
+
+class Http:
+    """One keep-alive HTTP/1.1 connection to the server (bodies with Content-Length only, as
+    uvicorn sends them); a lost connection raises httpx.TransportError and is reopened by the
+    next request."""
+
+    def __init__(self, url: str):
+        host, port = url.removeprefix("http://").rsplit(":", 1)
+        self.host, self.port = host, int(port)
+        self.reader = self.writer = None
+
+    async def request(self, method: str, path: str, body: bytes = b"", headers=None) -> Answer:
+        try:
+            if self.writer is None:
+                self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+            head = [f"{method} {path} HTTP/1.1", f"Host: {self.host}:{self.port}",
+                    f"Content-Length: {len(body)}"]
+            if body:
+                head.append("Content-Type: application/json")
+            head += [f"{k}: {v}" for k, v in (headers or {}).items()]
+            self.writer.write(("\r\n".join(head) + "\r\n\r\n").encode() + body)
+            raw = await self.reader.readuntil(b"\r\n\r\n")
+            lines = raw.decode("latin-1").split("\r\n")
+            status = int(lines[0].split(" ", 2)[1])
+            fields = {k.strip().lower(): v.strip() for k, _, v in
+                      (line.partition(":") for line in lines[1:] if line)}
+            if "content-length" not in fields:
+                raise ServerError(f"{method} {path}: answer without Content-Length")
+            content = await self.reader.readexactly(int(fields["content-length"]))
+            if fields.get("connection", "").lower() == "close":
+                self.close()
+            return Answer(method, path, status, content)
+        except (OSError, asyncio.IncompleteReadError, asyncio.LimitOverrunError, ValueError) as exc:
+            self.close()
+            raise httpx.TransportError(f"{method} {path}: {exc!r}") from None
+
+    async def get(self, path: str, headers=None) -> Answer:
+        return await self.request("GET", path, headers=headers)
+
+    async def post(self, path: str, json=None, headers=None) -> Answer:  # noqa: A002 - as httpx
+        return await self.request("POST", path, b"" if json is None else _dumps(json), headers)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+        self.reader = self.writer = None
+
+
+def _dumps(value) -> bytes:
+    return json.dumps(value, separators=(",", ":")).encode()
+
+
+async def _retrying(subject: Subject, shared: Shared, send) -> Answer:
     """``send()`` until it gets an answer (the server may be down for a while); 5xx is fatal."""
     while True:
         if time.monotonic() > shared.deadline:
@@ -174,13 +264,13 @@ async def _retrying(subject: Subject, shared: Shared, send) -> httpx.Response:
             await asyncio.sleep(PAUSE)
             continue
         if r.status_code >= 500:
-            raise ServerError(f"{r.request.method} {r.request.url.path}: {r.status_code} {r.text}")
+            raise ServerError(str(r))
         return r
 
 
-def _ok(r: httpx.Response) -> dict:
+def _ok(r: Answer) -> dict:
     if not r.is_success:
-        raise ServerError(f"{r.request.method} {r.request.url.path}: {r.status_code} {r.text}")
+        raise ServerError(str(r))
     return r.json()
 
 
@@ -188,8 +278,8 @@ async def run_subject(url: str, subject: Subject, shared: Shared, sessions_wante
                       flip: float = 0.1) -> None:
     """One browser, as static/study.js drives the API, until ``sessions_wanted`` are complete."""
     rng = random.Random(subject.index)
-    limits = httpx.Limits(max_connections=6, max_keepalive_connections=6)
-    async with httpx.AsyncClient(base_url=url, timeout=60, limits=limits) as client:
+    client = Http(url)
+    try:
         for path in PAGE:
             _ok_page = await _retrying(subject, shared, lambda p=path: client.get(p))
             if not _ok_page.is_success:
@@ -224,11 +314,16 @@ async def run_subject(url: str, subject: Subject, shared: Shared, sessions_wante
                     if got.status_code != 200 or not got.content:
                         raise ServerError(f"GET {path}: {got.status_code}")
                 fetched.add(s["id"])
+            if subject.max_judgments is not None and len(subject.latencies) >= subject.max_judgments:
+                return
             left, right = s["left"], s["right"]
             better = left if _level(left) <= _level(right) else right
             winner = better if rng.random() >= flip else (right if better == left else left)
+            think = rng.lognormvariate(math.log(THINK_MEDIAN), THINK_SIGMA)
+            if subject.think:
+                await asyncio.sleep(think)
             judgment = {"session": s["id"], "round": s["round"], "pair": [left, right],
-                        "winner": winner, "response_ms": rng.uniform(300, 3000)}
+                        "winner": winner, "response_ms": round(1000 * think)}
             sent = time.perf_counter()
             subject.first_sent = subject.first_sent or sent
             try:
@@ -251,7 +346,9 @@ async def run_subject(url: str, subject: Subject, shared: Shared, sessions_wante
                 state = _ok(await _retrying(subject, shared,
                                             lambda: client.get("/api/state", headers=auth)))
             else:
-                raise ServerError(f"POST /api/judgments: {r.status_code} {r.text}")
+                raise ServerError(str(r))
+    finally:
+        client.close()
 
 
 async def _killer(server: StudyServer, shared: Shared, at: int, record: dict) -> None:
@@ -276,23 +373,36 @@ async def _drive(url: str, subjects: list[Subject], shared: Shared, killer=None)
         raise
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def run_phase(dataset: Path, work: Path, n_subjects: int, kill_at: float | None = None,
-              judgments_per_session: int = 84) -> dict:
+              judgments_per_session: int = 84, think: bool = False,
+              max_judgments: int | None = None) -> dict:
     """One phase on a fresh database; returns its figures (and the verification when killed)."""
     work.mkdir(parents=True, exist_ok=True)
     db = work / "judgments.sqlite"
     server = StudyServer(dataset, db, free_port(), work)
-    record: dict = {"subjects": n_subjects, "startup_seconds": server.start()}
-    subjects = [Subject(i) for i in range(n_subjects)]
+    record: dict = {"subjects": n_subjects, "startup_seconds": server.start(),
+                    "load_average_start": os.getloadavg()[0]}
+    subjects = [Subject(i, think=think, max_judgments=max_judgments) for i in range(n_subjects)]
     shared = Shared()
     killer = None
     if kill_at is not None:
         at = max(1, int(kill_at * n_subjects * judgments_per_session))
         killer = _killer(server, shared, at, record)
     began = time.perf_counter()
+    server_cpu, client_cpu = cpu_seconds(server.proc.pid), time.process_time()
     try:
         asyncio.run(_drive(server.url, subjects, shared, killer))
         record["wall_seconds"] = time.perf_counter() - began
+        record["client_cpu_seconds"] = time.process_time() - client_cpu
+        if kill_at is None:  # a killed server's CPU time is gone with it
+            record["server_cpu_seconds"] = cpu_seconds(server.proc.pid) - server_cpu
+        record["load_average_end"] = os.getloadavg()[0]
         latencies = sorted(x for s in subjects for x in s.latencies)
         first = min(s.first_sent for s in subjects if s.first_sent)
         last = max(s.last_answer for s in subjects if s.last_answer)
@@ -300,15 +410,27 @@ def run_phase(dataset: Path, work: Path, n_subjects: int, kill_at: float | None 
             "acked": len(latencies),
             "judgments_per_second": len(latencies) / (last - first),
             "p50_ms": 1000 * statistics.median(latencies),
-            "p95_ms": 1000 * latencies[min(len(latencies) - 1, int(0.95 * len(latencies)))],
+            "p95_ms": 1000 * _quantile(latencies, 0.95),
             "max_ms": 1000 * latencies[-1],
             "transport_errors": sum(s.transport_errors for s in subjects),
         })
         if kill_at is not None:
             record.update(verify(db, dataset, subjects, export(server), judgments_per_session))
+        if think:
+            con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+            stored = [r[0] for r in con.execute("SELECT response_ms FROM judgments")]
+            con.close()
+            record["stored_response_ms"] = {"median": statistics.median(stored),
+                                            "p5": _quantile(stored, 0.05),
+                                            "p95": _quantile(stored, 0.95)}
     finally:
         server.stop()
     return record
+
+
+def _quantile(values, q: float) -> float:
+    values = sorted(values)
+    return values[min(len(values) - 1, int(q * len(values)))]
 
 
 def export(server: StudyServer) -> bytes:
@@ -424,7 +546,15 @@ def summary(name: str, r: dict) -> str:
     downtime = " (restart included)" if "acked_kept" in r else ""
     line = (f"{name}: {r['subjects']} subjects, {r['acked']} judgments acknowledged in "
             f"{r['wall_seconds']:.1f} s, {r['judgments_per_second']:.0f} judgments/s{downtime}, "
-            f"p50 {r['p50_ms']:.0f} ms, p95 {r['p95_ms']:.0f} ms (max {r['max_ms']:.0f} ms)")
+            f"p50 {r['p50_ms']:.0f} ms, p95 {r['p95_ms']:.0f} ms (max {r['max_ms']:.0f} ms); "
+            f"CPU per judgment: client {1000 * r['client_cpu_seconds'] / r['acked']:.2f} ms"
+            + (f", server {1000 * r['server_cpu_seconds'] / r['acked']:.2f} ms"
+               if "server_cpu_seconds" in r else "")
+            + f"; load average {r['load_average_start']:.2f} -> {r['load_average_end']:.2f}")
+    if "stored_response_ms" in r:
+        t = r["stored_response_ms"]
+        line += (f"\n  stored response times (= think times): median {t['median']:.0f} ms, "
+                 f"p5 {t['p5']:.0f} ms, p95 {t['p95']:.0f} ms")
     if "acked_kept" in r:
         line += (f"\n  SIGKILL after {r['killed_after_acked']} acknowledged, restarted in "
                  f"{r['restart_seconds']:.1f} s: acknowledged kept {r['acked_kept']} / lost "
@@ -439,25 +569,40 @@ def summary(name: str, r: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--subjects", type=int, default=50)
+    parser.add_argument("--subjects", type=int, default=50, help="load phase: subjects")
+    parser.add_argument("--people", type=int, default=200, help="people phase: subjects")
+    parser.add_argument("--people-judgments", type=int, default=None,
+                        help="people phase: judgments per subject (default: a whole session)")
+    parser.add_argument("--fault-subjects", type=int, default=200, help="fault phase: subjects")
     parser.add_argument("--dataset", type=Path, help="dataset folder (default: build quick)")
     parser.add_argument("--kill-at", type=float, default=0.5,
                         help="fault phase: SIGKILL once this share of all judgments is acknowledged")
-    parser.add_argument("--phases", nargs="+", default=["load", "fault"], choices=["load", "fault"])
+    parser.add_argument("--phases", nargs="+", default=["load", "people", "fault"],
+                        choices=["load", "people", "fault"])
     parser.add_argument("--work", type=Path, help="work folder (default: a temporary one)")
     args = parser.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench_study_"))
     print(f"load average at start: {os.getloadavg()}, cores: {os.cpu_count()}", flush=True)
     dataset = args.dataset or build_quick(work)
     failed = False
+    rows = []
     for phase in args.phases:
-        r = run_phase(dataset, work / phase, args.subjects,
-                      kill_at=args.kill_at if phase == "fault" else None)
+        n = {"load": args.subjects, "people": args.people, "fault": args.fault_subjects}[phase]
+        r = run_phase(dataset, work / phase, n, kill_at=args.kill_at if phase == "fault" else None,
+                      think=phase == "people",
+                      max_judgments=args.people_judgments if phase == "people" else None)
         print(summary(phase, r), flush=True)
+        lost = "-"
         if phase == "fault":
             failed = bool(r["acked_lost"] or r["acked_duplicated"] or r["acked_changed"]
                           or r["corrupted_sessions"] or r["export_mismatches"]
                           or not r["scores_equal"] or r["phantom_judgments"])
+            lost = str(r["acked_lost"])
+        rows.append(f"| {phase} | {r['subjects']} | {r['judgments_per_second']:.0f} | "
+                    f"{r['p50_ms']:.0f} | {r['p95_ms']:.0f} | {lost} | "
+                    f"{r['load_average_start']:.2f} -> {r['load_average_end']:.2f} |")
+    print("\n| phase | subjects | judgments/s | p50 ms | p95 ms | acknowledged lost after SIGKILL "
+          "| load average |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows))
     print(f"load average at end: {os.getloadavg()}")
     if args.work is None:
         shutil.rmtree(work, ignore_errors=True)

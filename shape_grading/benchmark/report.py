@@ -94,6 +94,23 @@ def scores_source(provenance: dict) -> str | None:
     return None
 
 
+def rejections_note(provenance: dict) -> str | None:
+    """How many complete sessions each screening rule rejected, in one line, when the scores'
+    sidecar says (the study's own scores); None otherwise."""
+    rules = provenance.get("rejections")
+    n = provenance.get("n_sessions") or {}
+    if not rules:
+        return None
+    parts = [f"{rules['catch_trials']['sessions']} for catch trials "
+             f"({rules['catch_trials']['rule']})"]
+    if rules["response_time"]["rule"]:
+        parts.append(f"{rules['response_time']['sessions']} for response time "
+                     f"({rules['response_time']['rule']})")
+    parts.append(f"{rules['error']['sessions']} by the screening error")
+    return (f"{n.get('counted')} of {n.get('complete')} complete sessions counted; rejected: "
+            + ", ".join(parts))
+
+
 def _with_heldout(table: pd.DataFrame, weights_dir: Path | None, info: dict
                   ) -> tuple[pd.DataFrame, dict, str]:
     """Measure table whose saucd_weighted rows are held-out predictions; (table, labels, text)."""
@@ -174,6 +191,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     simulation = json.loads(simulation_path.read_text()) if simulation_path.is_file() else None
     note = observers_note(provenance, simulation)
     source = scores_source(provenance)
+    rejections = rejections_note(provenance)
     table, labels, weighted_text = _with_heldout(read_measure_table(measure), weights_dir, info)
     scored, unscored = scored_objects(list(dict.fromkeys(table["object"])), human, scores,
                                       allow_missing)
@@ -230,6 +248,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
                "measure": str(measure), "scores": str(scores),
                "weights_dir": str(weights_dir) if weights_dir else None,
                "observers": note or "human", "scores_source": source,
+               "screening": rejections,
                "saucd_weighted": weighted_text,
                "bootstrap": {"replicates": n_boot, "seed": seed,
                              "unit": "meshes resampled within each object"},
@@ -349,6 +368,8 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
                  f"<code>saucd_weighted</code>: {escape(summary['saucd_weighted'])}.</p>")
     if summary.get("scores_source"):
         parts.append(f"<p>Scores: {escape(summary['scores_source'])}.</p>")
+    if summary.get("screening"):
+        parts.append(f"<p>Sessions: {escape(summary['screening'])}.</p>")
     na = ", ".join(f"{c}: {n}" for c, n in counts["n_a"].items())
     unavailable = ", ".join(counts["unavailable_metrics"]) or "none"
     missing = ", ".join(f"{m}: {n}" for m, n in counts["missing_meshes"].items() if n) or "none"

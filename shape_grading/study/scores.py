@@ -2,6 +2,12 @@
 
 - Only complete sessions count (all rounds judged, or imported with final points); imported
   sessions flagged ``F`` by their source are left out as *rejected at source*.
+- Careless-answering rules, applied before the screening below (so such sessions do not shape
+  the consensus): a session that failed more than ``max_catch_failures`` catch trials (picked
+  the distorted mesh over the reference itself) is *rejected (catch trials)*; one whose median
+  response time (its judgments and catch trials with a stored time) is under
+  ``min_response_ms`` is *rejected (response time)*. A session failing both counts under the
+  catch rule. Sessions without catch trials or stored times are not judged by that rule.
 - Screening: a session's *error* is the mean over meshes of the squared difference between its
   points and the mean points of the OTHER counted sessions on the same object. A session whose
   error exceeds the threshold is rejected. ``max_error`` fixes the threshold; by default it is
@@ -49,6 +55,8 @@ BOOTSTRAP = 200
 COLUMNS = ["object", "kind", "level", "miu", "std", "n_sessions", "observers",
            "bt", "bt_ci_low", "bt_ci_high"]
 SIDECAR_FORMAT = "shape-grading-human-scores/1"
+MAX_CATCH_FAILURES = 1
+REJECTED_CATCH, REJECTED_FAST = "rejected (catch trials)", "rejected (response time)"
 
 
 def split_mesh_name(obj: str, mesh: str) -> tuple[str, int]:
@@ -143,11 +151,45 @@ def _dataset_meshes(dataset_dir) -> tuple[list[str], dict[str, set[str]]]:
     return ds.objects, {o: {m.name for m in ds.meshes_of(o)} for o in ds.objects}
 
 
+def careless(store: JudgmentStore, sessions: list[dict], max_catch_failures: int,
+             min_response_ms: float | None) -> tuple[dict[int, str], dict[int, dict]]:
+    """Sessions the careless-answering rules reject (id → status) and every session's figures
+    (catch trials shown and failed, median response time in ms)."""
+    catches: dict[int, list[bool]] = {}
+    times: dict[int, list[float]] = {}
+    for c in store.catch_trials():
+        catches.setdefault(c["session_id"], []).append(c["correct"])
+        if c["response_ms"] is not None:
+            times.setdefault(c["session_id"], []).append(c["response_ms"])
+    status, figures = {}, {}
+    for s in sessions:
+        if s["imported"]:
+            continue
+        ms = times.get(s["id"], []) + [j["response_ms"] for j in store.judgments(s["id"])
+                                       if j["response_ms"] is not None]
+        shown = catches.get(s["id"], [])
+        figures[s["id"]] = {"catch_trials": len(shown), "catch_failures": shown.count(False),
+                            "median_response_ms": float(np.median(ms)) if ms else None}
+        if shown.count(False) > max_catch_failures:
+            status[s["id"]] = REJECTED_CATCH
+        elif min_response_ms is not None and ms and np.median(ms) < min_response_ms:
+            status[s["id"]] = REJECTED_FAST
+    return status, figures
+
+
 def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | None = None,
-                   bootstrap: int = BOOTSTRAP, seed: int = 0) -> Scores:
+                   bootstrap: int = BOOTSTRAP, seed: int = 0,
+                   max_catch_failures: int = MAX_CATCH_FAILURES,
+                   min_response_ms: float | None = None) -> Scores:
     """Screen the store's complete sessions and aggregate them into per-mesh scores."""
     if max_error is not None and not (math.isfinite(max_error) and max_error >= 0):
         raise ShapeGradingError(f"--max-error must be a non-negative number, got {max_error}")
+    if max_catch_failures < 0:
+        raise ShapeGradingError(f"--max-catch-failures must be >= 0, got {max_catch_failures}")
+    if min_response_ms is not None and not (math.isfinite(min_response_ms)
+                                            and min_response_ms >= 0):
+        raise ShapeGradingError(f"--min-response-ms must be a non-negative number, "
+                                f"got {min_response_ms}")
     sessions = store.sessions()
     if dataset_dir is not None:
         object_order, known = _dataset_meshes(dataset_dir)
@@ -165,6 +207,9 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
     status = {s["id"]: "incomplete" for s in sessions if not s["complete"]}
     status.update({s["id"]: "rejected at source" for s in sessions
                    if s["complete"] and s["imported"] and s["accepted"] == 0})
+    rejected, figures = careless(store, [s for s in sessions if s["id"] not in status],
+                                 max_catch_failures, min_response_ms)
+    status.update(rejected)
     pool = [s for s in sessions if s["id"] not in status]
     if not pool:
         raise ShapeGradingError(f"{store.path}: no complete sessions to score "
@@ -221,8 +266,24 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
                          bt[i], low[i], high[i]))
         objects_info[obj]["sessions_with_choices"] = len(played)
     table = pd.DataFrame(rows, columns=COLUMNS)
+    for entry in per_session:
+        entry.update(figures.get(entry["id"], {}))
+    per_session += [{"id": s["id"], "subject_id": s["subject_id"], "object": s["object"],
+                     "simulated": s["simulated"], "imported": s["imported"], "error": None,
+                     "threshold": None, **figures[s["id"]]} for s in sessions if s["id"] in rejected]
+    per_session.sort(key=lambda e: e["id"])
     sidecar = _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions, status,
                        per_session, objects_info)
+    sidecar["rejections"] = {
+        "catch_trials": {"rule": f"more than {max_catch_failures} failed catch trial(s)",
+                         "sessions": sum(v == REJECTED_CATCH for v in status.values())},
+        "response_time": {"rule": None if min_response_ms is None else
+                          f"median response under {min_response_ms:g} ms",
+                          "sessions": sum(v == REJECTED_FAST for v in status.values())},
+        "error": {"rule": "screening error over its threshold",
+                  "sessions": sum(v == "rejected" for v in status.values())},
+        "order": "a session is counted under the first rule it fails: catch trials, response "
+                 "time, error"}
     sidecar["objects_without_scores"] = [o for o in object_order if o not in set(table.object)]
     return Scores(table, sidecar, verdicts)
 
@@ -239,7 +300,8 @@ def _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions, status, p
         entry["status"] = status[entry["id"]]
     simulated = any(s["simulated"] for s in counted)
     count = {st: sum(1 for v in status.values() if v == st) for st in
-             ("accepted", "unscreened", "rejected", "rejected at source", "incomplete")}
+             ("accepted", "unscreened", "rejected", REJECTED_CATCH, REJECTED_FAST,
+              "rejected at source", "incomplete")}
     return {
         "format": SIDECAR_FORMAT,
         "observers": "simulated observers" if simulated else "human",
@@ -278,7 +340,8 @@ def write_scores(result: Scores, out_dir) -> list[Path]:
 
 
 def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed=0,
-           import_subjects=None, export_subjects=None) -> Scores:
+           import_subjects=None, export_subjects=None, max_catch_failures=MAX_CATCH_FAILURES,
+           min_response_ms=None) -> Scores:
     """The ``scores`` command as a function; ``out`` defaults to ``{db folder}/human``.
 
     ``db`` must exist (a mistyped path is refused, not created) unless ``import_subjects`` fills it.
@@ -289,7 +352,8 @@ def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed
     store = JudgmentStore(db)
     if import_subjects is not None:
         subjects.import_subjects(store, import_subjects)
-    result = compute_scores(store, dataset, max_error, bootstrap, seed)
+    result = compute_scores(store, dataset, max_error, bootstrap, seed, max_catch_failures,
+                            min_response_ms)
     write_scores(result, Path(db).parent / "human" if out is None else out)
     if export_subjects is not None:
         subjects.export_subjects(store, export_subjects, result.verdicts)
@@ -305,6 +369,12 @@ def add_arguments(parser) -> None:
                         help="screening threshold on a session's mean squared difference to the "
                         "other sessions (points²); default: derived from random answering "
                         f"(a random answerer passes with probability ≈ {AUTO_QUANTILE:g})")
+    parser.add_argument("--max-catch-failures", type=int, default=MAX_CATCH_FAILURES,
+                        help="reject a session that failed more catch trials than this "
+                        f"(default {MAX_CATCH_FAILURES})")
+    parser.add_argument("--min-response-ms", type=float, default=None,
+                        help="reject a session whose median response time is under this many "
+                        "milliseconds (default: no such rule)")
     parser.add_argument("--bootstrap", type=int, default=BOOTSTRAP,
                         help=f"bootstrap replicates for the Bradley–Terry intervals (default "
                         f"{BOOTSTRAP}; 0 = none)")
@@ -317,12 +387,14 @@ def add_arguments(parser) -> None:
 
 def main(args) -> int:
     result = scores(args.db, args.out, args.dataset, args.max_error, args.bootstrap, args.seed,
-                    args.import_subjects, args.export_subjects)
+                    args.import_subjects, args.export_subjects, args.max_catch_failures,
+                    args.min_response_ms)
     n = result.sidecar["n_sessions"]
     out = args.out or str(Path(args.db).parent / "human")
     print(f"{result.sidecar['observers']}: {len(result.sidecar['objects'])} objects, "
           f"{n['counted']} of {n['complete']} complete sessions counted "
-          f"({n['rejected']} rejected by screening, {n['rejected at source']} at source, "
+          f"({n['rejected']} rejected by screening, {n[REJECTED_CATCH]} by catch trials, "
+          f"{n[REJECTED_FAST]} by response time, {n['rejected at source']} at source, "
           f"{n['incomplete']} incomplete) -> {out}/human_scores.csv")
     unscored = result.sidecar["objects_without_scores"]
     if unscored:

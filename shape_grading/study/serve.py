@@ -7,9 +7,13 @@ Judgments go to the SQLite judgment store given with ``--db``.
 from __future__ import annotations
 
 import ipaddress
+import os
+import secrets
 import sys
+from pathlib import Path
 
 from ..errors import ShapeGradingError
+from .recruitment import PLATFORMS
 
 
 def add_arguments(parser) -> None:
@@ -24,6 +28,35 @@ def add_arguments(parser) -> None:
                          help="comma-separated objects to grade (default: every object)")
     serve_p.add_argument("--render", default="diffuse", choices=("diffuse", "mid", "specular"),
                          help="render style of this study (default diffuse)")
+    online = serve_p.add_argument_group("running it online (docs/running-a-study.md)")
+    online.add_argument("--recruitment", choices=sorted(PLATFORMS),
+                        help="participants arrive from this platform with their IDs in the URL "
+                        "(prolific: PROLIFIC_PID, STUDY_ID, SESSION_ID; mturk: workerId, "
+                        "assignmentId, hitId; generic: pid); a returning ID resumes its subject")
+    online.add_argument("--consent", metavar="FILE",
+                        help="consent text (Markdown or plain text, shown as text) that must be "
+                        "accepted before the first pair")
+    online.add_argument("--completion-code", help="the code shown when a subject is done "
+                        "(default: one generated per subject)")
+    online.add_argument("--completion-url", help="link back to the platform shown with the code; "
+                        "'{code}' in it is replaced by the code")
+    online.add_argument("--objects-per-subject", type=int,
+                        help="objects (sessions of 84 judgments) each subject grades "
+                        "(default: every object)")
+    online.add_argument("--catch-rate", type=float, default=0.0,
+                        help="chance of a catch pair (the reference against a level-4 mesh of a "
+                        "plainly visible kind) before each judgment (default 0)")
+    online.add_argument("--target-sessions", type=int,
+                        help="complete sessions wanted per object (shown on the admin page)")
+    online.add_argument("--allowed-host", action="append", metavar="NAME",
+                        help="Host name the server answers to (repeat for several), e.g. the "
+                        "public name behind a reverse proxy; others get 400")
+    online.add_argument("--admin-token-file", metavar="FILE",
+                        help="read the admin token from FILE, or write a new one there (mode "
+                        "0600) so that it stays the same across restarts")
+    online.add_argument("--proxy", action="store_true",
+                        help="behind a reverse proxy on this machine: trust its X-Forwarded-* "
+                        "headers from 127.0.0.1")
 
 
 # Host header names a loopback-bound study answers to (Starlette compares them without the port;
@@ -38,22 +71,52 @@ def _is_loopback(host: str) -> bool:
         return host == "localhost"
 
 
+def admin_token_from(path) -> str:
+    """The token in ``path`` (stripped), or a new one written there with mode 0600."""
+    path = Path(path)
+    if path.is_file():
+        token = path.read_text().strip()
+        if len(token) < 16:
+            raise ShapeGradingError(f"{path}: an admin token must be at least 16 characters")
+        return token
+    token = secrets.token_urlsafe(32)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as out:
+        out.write(token + "\n")
+    return token
+
+
 def serve(dataset, db, host="127.0.0.1", port=8000, objects=None, render="diffuse",
-          admin_token=None) -> None:
-    """Build the app, print its URL and admin token, and run uvicorn until interrupted."""
+          admin_token=None, allowed_hosts=None, proxy=False, **study_options) -> None:
+    """Build the app, print its URL and admin token, and run uvicorn until interrupted.
+
+    ``allowed_hosts``: Host names answered to (plus the loopback names for a loopback ``host``);
+    default: the loopback names for a loopback ``host``, any name otherwise (with a warning).
+    ``study_options`` go to :class:`Study`.
+    """
     import uvicorn
 
     from .app import create_app
 
+    if allowed_hosts:
+        hosts = list(allowed_hosts) + [h for h in LOOPBACK_NAMES if _is_loopback(host)]
+    else:
+        hosts = LOOPBACK_NAMES if _is_loopback(host) else None
     app = create_app(dataset, db, objects=objects, render=render, admin_token=admin_token,
-                     allowed_hosts=LOOPBACK_NAMES if _is_loopback(host) else None)
+                     allowed_hosts=hosts, **study_options)
     shown = f"[{host}]" if ":" in host else host
     print(f"Shape Grading study: http://{shown}:{port}/", flush=True)
     print(f"admin token (Authorization: Bearer ...): {app.state.admin_token}", flush=True)
-    print(f"admin export: http://{shown}:{port}/api/admin/export", flush=True)
+    print(f"admin page: http://{shown}:{port}/admin  export: http://{shown}:{port}/api/admin/export",
+          flush=True)
+    if allowed_hosts:
+        print(f"answering to Host: {', '.join(hosts)}", flush=True)
     if not _is_loopback(host):
-        print(f"warning: bound to {host}; other machines may reach this study", file=sys.stderr)
-    uvicorn.run(app, host=host, port=port, log_level="warning")
+        print(f"warning: bound to {host}; other machines may reach this study"
+              + ("" if allowed_hosts else " under any host name (--allowed-host NAME limits it)"),
+              file=sys.stderr)
+    uvicorn.run(app, host=host, port=port, log_level="warning", proxy_headers=proxy,
+                forwarded_allow_ips="127.0.0.1" if proxy else None)
 
 
 def main(args) -> int:
@@ -62,5 +125,18 @@ def main(args) -> int:
     objects = [o.strip() for o in args.objects.split(",") if o.strip()] if args.objects else None
     if args.objects is not None and not objects:
         raise ShapeGradingError("--objects: no object names given")
-    serve(args.dataset, args.db, args.host, args.port, objects, args.render)
+    consent = None
+    if args.consent:
+        try:
+            consent = Path(args.consent).read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ShapeGradingError(f"{args.consent}: cannot read the consent text ({exc})") from None
+        if not consent:
+            raise ShapeGradingError(f"{args.consent}: the consent text is empty")
+    token = admin_token_from(args.admin_token_file) if args.admin_token_file else None
+    serve(args.dataset, args.db, args.host, args.port, objects, args.render, admin_token=token,
+          allowed_hosts=args.allowed_host, proxy=args.proxy, recruitment=args.recruitment,
+          consent=consent, completion_code=args.completion_code,
+          completion_url=args.completion_url, catch_rate=args.catch_rate,
+          objects_per_subject=args.objects_per_subject, target_sessions=args.target_sessions)
     return 0

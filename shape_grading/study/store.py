@@ -11,9 +11,11 @@ Durability and concurrency:
   loses at most the judgment in flight; an invalid choice leaves the database unchanged.
 - One connection per thread (and per process: a forked child opens its own).
 
-Tables (schema version 2, kept in ``meta.schema_version``):
+Tables (schema version 3, kept in ``meta.schema_version``):
 
-- ``subjects(id, label, simulated, age_band, gender, created)``
+- ``subjects(id, label, simulated, age_band, gender, created, consent_at, completion_code)`` —
+  ``consent_at``: when the subject accepted the study's consent text (NULL: none was asked);
+  ``completion_code``: the code shown when the subject's sessions are complete.
 - ``sessions(id, subject_id, object, stimuli, rounds, seed, render, created, status, accepted,
   source, source_error)`` — ``stimuli`` is a JSON list of mesh names; ``status`` is ``active``,
   ``complete`` (all rounds judged) or ``imported`` (final points read from a published file;
@@ -23,6 +25,16 @@ Tables (schema version 2, kept in ``meta.schema_version``):
   — ``position`` is the 0-based order of recording within the session.
 - ``imported_points(session_id, position, mesh, points)`` — final points of imported sessions,
   ``position`` keeping the file's key order.
+- ``participants(subject_id, platform, participant_key, fields, created)`` — a subject who came
+  from a recruiting platform: ``fields`` is the JSON of the platform's URL fields as received
+  (the only place raw platform IDs are kept), ``participant_key`` the keyed hash
+  (HMAC-SHA256 with the file's own random ``meta.participant_secret``) of platform and
+  participant ID that finds a returning participant and stands in for the ID in the subject's
+  label (``{platform}-{first 16 hex digits}``), so exports never carry the raw ID.
+- ``catch_trials(id, session_id, position, mesh, reference_left, winner, correct, created,
+  response_ms)`` — a catch pair (the reference against a strongly distorted mesh) shown after
+  ``position`` judgments of the session; ``correct`` is 1 when the reference was picked. Never
+  part of the tournament.
 
 Times are ISO 8601 strings (UTC with offset for new rows; imported sessions keep the file's
 local date and time, without offset). ``response_ms`` is in milliseconds.
@@ -33,7 +45,10 @@ import contextlib
 import datetime as _dt
 import json
 import math
+import hashlib
+import hmac
 import os
+import secrets
 import sqlite3
 import threading
 from pathlib import Path
@@ -42,7 +57,7 @@ from typing import Iterator, Mapping, Sequence
 from ..errors import ShapeGradingError
 from .tournament import SwissTournament, TournamentError
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 RENDERS = ("diffuse", "mid", "specular")
 BUSY_TIMEOUT_MS = 30_000
 
@@ -103,8 +118,39 @@ CREATE INDEX sessions_object ON sessions(object);
 UPDATE meta SET value = '2' WHERE key = 'schema_version';
 """
 
+# Version 2 -> 3: consent and completion codes, platform participants, catch trials; the indexes
+# the server's per-subject reads and the live progress use. The participant secret is written
+# by JudgmentStore._upgrade (random per file).
+_UPGRADE_2_TO_3 = """
+ALTER TABLE subjects ADD COLUMN consent_at TEXT;
+ALTER TABLE subjects ADD COLUMN completion_code TEXT;
+CREATE TABLE participants (
+    subject_id INTEGER PRIMARY KEY REFERENCES subjects(id),
+    platform TEXT NOT NULL,
+    participant_key TEXT NOT NULL,
+    fields TEXT NOT NULL,
+    created TEXT NOT NULL,
+    UNIQUE (platform, participant_key)
+);
+CREATE TABLE catch_trials (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    position INTEGER NOT NULL,
+    mesh TEXT NOT NULL,
+    reference_left INTEGER NOT NULL,
+    winner TEXT NOT NULL,
+    correct INTEGER NOT NULL CHECK (correct IN (0, 1)),
+    created TEXT NOT NULL,
+    response_ms REAL,
+    UNIQUE (session_id, position)
+);
+CREATE INDEX sessions_subject ON sessions(subject_id);
+CREATE INDEX judgments_created ON judgments(created);
+UPDATE meta SET value = '3' WHERE key = 'schema_version';
+"""
+
 # from-version -> script bringing the file to from-version + 1
-_UPGRADES = {1: _UPGRADE_1_TO_2}
+_UPGRADES = {1: _UPGRADE_1_TO_2, 2: _UPGRADE_2_TO_3}
 
 
 class StoreError(ShapeGradingError):
@@ -201,15 +247,65 @@ class JudgmentStore:
             for script in scripts:
                 for statement in _statements(script):
                     con.execute(statement)
+            if version < 3:
+                con.execute("INSERT INTO meta VALUES ('participant_secret', ?)",
+                            (secrets.token_hex(32),))
 
     # ---- subjects and sessions ----------------------------------------------------------
     def add_subject(self, *, label: str | None = None, simulated: bool = False,
                     age_band: str | None = None, gender: str | None = None) -> int:
         with self._write() as con:
-            cur = con.execute(
-                "INSERT INTO subjects (label, simulated, age_band, gender, created) "
-                "VALUES (?, ?, ?, ?, ?)", (label, int(bool(simulated)), age_band, gender, _now()))
-            return int(cur.lastrowid)
+            return self.insert_subject(con, label=label, simulated=simulated, age_band=age_band,
+                                       gender=gender)
+
+    @staticmethod
+    def insert_subject(con: sqlite3.Connection, *, label: str | None = None,
+                       simulated: bool = False, age_band: str | None = None,
+                       gender: str | None = None, consent_at: str | None = None,
+                       completion_code: str | None = None) -> int:
+        """Insert a subject inside the caller's transaction; return its id."""
+        cur = con.execute(
+            "INSERT INTO subjects (label, simulated, age_band, gender, created, consent_at,"
+            " completion_code) VALUES (?, ?, ?, ?, ?, ?, ?)",
+            (label, int(bool(simulated)), age_band, gender, _now(), consent_at, completion_code))
+        return int(cur.lastrowid)
+
+    def subject(self, subject_id: int) -> dict:
+        row = self._con().execute("SELECT * FROM subjects WHERE id = ?", (subject_id,)).fetchone()
+        if row is None:
+            raise StoreError(f"unknown subject {subject_id!r}")
+        return dict(row, simulated=bool(row["simulated"]))
+
+    # ---- platform participants ----------------------------------------------------------
+    def participant_key(self, platform: str, participant_id: str) -> str:
+        """Keyed hash (HMAC-SHA256, hex) of a platform's participant ID, with this file's secret."""
+        secret = self._con().execute(
+            "SELECT value FROM meta WHERE key = 'participant_secret'").fetchone()[0]
+        return hmac.new(secret.encode(), f"{platform}:{participant_id}".encode(),
+                        hashlib.sha256).hexdigest()
+
+    @staticmethod
+    def participant_label(platform: str, key: str) -> str:
+        return f"{platform}-{key[:16]}"
+
+    def participant_subject(self, platform: str, key: str) -> int | None:
+        row = self._con().execute(
+            "SELECT subject_id FROM participants WHERE platform = ? AND participant_key = ?",
+            (platform, key)).fetchone()
+        return None if row is None else int(row[0])
+
+    @staticmethod
+    def insert_participant(con: sqlite3.Connection, subject_id: int, platform: str, key: str,
+                           fields: Mapping[str, str]) -> None:
+        con.execute("INSERT INTO participants VALUES (?, ?, ?, ?, ?)",
+                    (subject_id, platform, key, json.dumps(dict(fields)), _now()))
+
+    def participants(self) -> list[dict]:
+        """Every platform participant with the raw URL fields (for paying them; never exported)."""
+        rows = self._con().execute(
+            "SELECT p.subject_id, p.platform, p.fields, p.created, u.label, u.completion_code"
+            " FROM participants p JOIN subjects u ON u.id = p.subject_id ORDER BY p.subject_id")
+        return [dict(r, fields=json.loads(r["fields"])) for r in rows]
 
     def subjects(self) -> list[dict]:
         rows = self._con().execute("SELECT * FROM subjects ORDER BY id").fetchall()
@@ -230,15 +326,22 @@ class JudgmentStore:
     def start_session(self, subject_id: int, object: str, stimuli: Sequence[str], seed: int,
                       render: str = "diffuse", rounds: int = 6) -> int:
         """A new session of ``subject_id`` grading ``stimuli`` (mesh names) of ``object``."""
-        self._check_session_fields(object, render)
-        t = SwissTournament(stimuli, rounds=rounds, seed=seed)  # validates stimuli/rounds/seed
         with self._write() as con:
-            self._check_subject(con, subject_id)
-            cur = con.execute(
-                "INSERT INTO sessions (subject_id, object, stimuli, rounds, seed, render, created,"
-                " status) VALUES (?, ?, ?, ?, ?, ?, ?, 'active')",
-                (subject_id, object, json.dumps(list(t.stimuli)), t.rounds, t.seed, render, _now()))
-            return int(cur.lastrowid)
+            return self.insert_session(con, subject_id, object, stimuli, seed, render, rounds)
+
+    @classmethod
+    def insert_session(cls, con: sqlite3.Connection, subject_id: int, object: str,
+                       stimuli: Sequence[str], seed: int, render: str = "diffuse",
+                       rounds: int = 6) -> int:
+        """:meth:`start_session` inside the caller's transaction."""
+        cls._check_session_fields(object, render)
+        t = SwissTournament(stimuli, rounds=rounds, seed=seed)  # validates stimuli/rounds/seed
+        cls._check_subject(con, subject_id)
+        cur = con.execute(
+            "INSERT INTO sessions (subject_id, object, stimuli, rounds, seed, render, created,"
+            " status) VALUES (?, ?, ?, ?, ?, ?, ?, 'active')",
+            (subject_id, object, json.dumps(list(t.stimuli)), t.rounds, t.seed, render, _now()))
+        return int(cur.lastrowid)
 
     def import_session(self, subject_id: int, object: str, points: Mapping[str, int], *,
                        render: str, created: str, accepted: bool | None = None,
@@ -268,8 +371,9 @@ class JudgmentStore:
                 [(sid, i, m, p) for i, (m, p) in enumerate(points.items())])
             return sid
 
-    def sessions(self, object: str | None = None) -> list[dict]:
-        """Every session (of ``object`` if given), oldest first, with its subject's fields.
+    def sessions(self, object: str | None = None, subject_id: int | None = None) -> list[dict]:
+        """Every session (of ``object`` / ``subject_id`` if given), oldest first, with its
+        subject's fields.
 
         Keys: id, subject_id, label, simulated, age_band, gender, object, stimuli (list), rounds,
         seed, render, created, status, complete (bool), imported (bool), accepted, source,
@@ -278,9 +382,13 @@ class JudgmentStore:
         sql = ("SELECT s.*, u.label, u.simulated, u.age_band, u.gender,"
                " (SELECT COUNT(*) FROM judgments j WHERE j.session_id = s.id) AS n_judgments"
                " FROM sessions s JOIN subjects u ON u.id = s.subject_id")
-        args: tuple = ()
+        where, args = [], []
         if object is not None:
-            sql, args = sql + " WHERE s.object = ?", (object,)
+            where, args = where + ["s.object = ?"], args + [object]
+        if subject_id is not None:
+            where, args = where + ["s.subject_id = ?"], args + [subject_id]
+        if where:
+            sql += " WHERE " + " AND ".join(where)
         rows = self._con().execute(sql + " ORDER BY s.id", args).fetchall()
         out = []
         for r in rows:
@@ -339,14 +447,42 @@ class JudgmentStore:
             a, b = t.check(pair, winner)
             rnd, position = t.round, len(t.history)
             t.record((a, b), winner)
-            con.execute(
-                "INSERT INTO judgments (session_id, round, position, mesh_a, mesh_b, winner,"
-                " created, response_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                (session_id, rnd, position, a, b, winner, _now(),
-                 None if response_ms is None else float(response_ms)))
-            if t.complete:
-                con.execute("UPDATE sessions SET status = 'complete' WHERE id = ?", (session_id,))
+            self.insert_judgment(con, session_id, rnd, position, (a, b), winner, response_ms,
+                                 t.complete)
         return t
+
+    @staticmethod
+    def insert_judgment(con: sqlite3.Connection, session_id: int, rnd: int, position: int,
+                        pair: Sequence[str], winner: str, response_ms: float | None,
+                        completes: bool) -> None:
+        """Insert one judgment already checked against the session's tournament (inside the
+        caller's transaction); ``completes`` marks the session complete."""
+        con.execute(
+            "INSERT INTO judgments (session_id, round, position, mesh_a, mesh_b, winner,"
+            " created, response_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (session_id, rnd, position, pair[0], pair[1], winner, _now(),
+             None if response_ms is None else float(response_ms)))
+        if completes:
+            con.execute("UPDATE sessions SET status = 'complete' WHERE id = ?", (session_id,))
+
+    # ---- catch trials ---------------------------------------------------------------------
+    @staticmethod
+    def insert_catch(con: sqlite3.Connection, session_id: int, position: int, mesh: str,
+                     reference_left: bool, winner: str, correct: bool,
+                     response_ms: float | None) -> None:
+        con.execute(
+            "INSERT INTO catch_trials (session_id, position, mesh, reference_left, winner,"
+            " correct, created, response_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (session_id, position, mesh, int(reference_left), winner, int(correct), _now(),
+             None if response_ms is None else float(response_ms)))
+
+    def catch_trials(self, session_id: int | None = None) -> list[dict]:
+        """Catch trials (of one session if given) in recording order."""
+        sql, args = "SELECT * FROM catch_trials", ()
+        if session_id is not None:
+            sql, args = sql + " WHERE session_id = ?", (session_id,)
+        return [dict(r, correct=bool(r["correct"]))
+                for r in self._con().execute(sql + " ORDER BY session_id, position", args)]
 
     def judgments(self, session_id: int) -> list[dict]:
         """The session's judgments in recording order (keys as the table's columns)."""

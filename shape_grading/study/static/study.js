@@ -1,5 +1,7 @@
-// The study page: subject form, trials (two candidates + reference), progress, resume, next object.
-// State lives on the server; this page only keeps the subject token in localStorage.
+// The study page: consent and subject form, trials (two candidates + reference), progress, resume,
+// next object, completion code. State lives on the server; this page only keeps the subject token
+// in localStorage. With a recruiting platform the page sends the platform's URL fields: a known
+// participant is resumed (POST /api/resume), a new one gets the form first.
 import { parseMesh, Viewer, Turntable } from "/static/viewer.js";
 
 const TOKEN_KEY = "shapeGradingToken";
@@ -13,6 +15,7 @@ let ready = false;         // accepting a choice for the current pair
 let viewers = null;        // {left, right, reference}
 let turntable = null;
 const meshCache = new Map();   // url -> Promise(parsed mesh)
+let participant = null;    // the platform's URL fields, when the study recruits from one
 
 class ApiError extends Error {
   constructor(status, message) { super(message); this.status = status; }
@@ -79,6 +82,13 @@ async function show(newState) {
     $("progress-text").textContent = `${state.objects_done} of ${state.objects_total} objects graded`;
     $("progress-bar").style.width = "100%";
     $("done-title").textContent = state.objects_done === 0 ? "Welcome" : "Thank you!";
+    const c = state.completion;
+    $("completion").hidden = !(c && c.code);
+    if (c && c.code) {
+      $("completion-code").textContent = c.code;
+      $("completion-link-line").hidden = !c.url;
+      if (c.url) $("completion-link").href = c.url;
+    }
     if (state.next_object) {
       $("done-text").textContent = state.objects_done === 0 ? "Press the button to begin." :
         `Object ${state.objects_done} of ${state.objects_total} is done. ` +
@@ -113,6 +123,7 @@ async function show(newState) {
   // warm the cache with the session's other meshes (the next pairs are not known yet)
   for (const name of s.stimuli) loadMesh(meshUrl("mesh", name));
   shownAt = performance.now();
+  window.studyShown = (window.studyShown || 0) + 1;  // pairs shown so far (read by the browser test)
   setReady(true);
 }
 
@@ -149,6 +160,11 @@ function showForm() {
   };
   fill($("age-band"), config.age_bands);
   fill($("gender"), config.genders);
+  if (config.consent !== null) {
+    $("consent-text").textContent = config.consent;  // shown as text, never as markup
+    $("consent").hidden = false;
+    $("consent-box").required = true;
+  }
   setPhase("form");
 }
 
@@ -157,6 +173,8 @@ async function start(event) {
   $("start").disabled = true;
   try {
     const body = { age_band: $("age-band").value || null, gender: $("gender").value || null };
+    if (config.consent !== null) body.consent = $("consent-box").checked;
+    if (participant) body.participant = participant;
     const created = await api("POST", "/api/subjects", body);
     token = created.token;
     localStorage.setItem(TOKEN_KEY, token);
@@ -197,6 +215,20 @@ async function main() {
     config = await api("GET", "/api/config");
   } catch (e) {
     say("The study server is not reachable: " + e.message);
+    return;
+  }
+  if (config.recruitment) {
+    const query = new URLSearchParams(location.search);
+    participant = {};
+    for (const name of config.recruitment.fields) participant[name] = query.get(name) || "";
+    try {
+      const known = await api("POST", "/api/resume", participant);
+      token = known.token;
+      localStorage.setItem(TOKEN_KEY, token);
+      await show(known);
+    } catch (e) {
+      if (e.status === 404) { forgetToken(); showForm(); } else say(e.message);
+    }
     return;
   }
   if (token) await resync(); else showForm();
