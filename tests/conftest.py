@@ -1,6 +1,8 @@
 """Shared fixtures: the quick dataset (built once per session / xdist worker) and small meshes."""
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -54,3 +56,13 @@ def sphere_pair(tmp_path_factory) -> dict:
         forms[label] = {"path": str(path), "trimesh": mesh,
                         "arrays": (mesh.vertices.tolist(), mesh.faces.tolist())}
     return forms
+
+
+def load_benchmark(name: str):
+    """The module ``benchmarks/{name}.py`` (benchmarks are scripts, not a package)."""
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -55,14 +55,14 @@ def test_the_numbers_the_docs_state_are_the_codes():
 
     from distortions import sampling
     from shape_grading.study import scores
-    from shape_grading.study import app
+    from shape_grading.study import app, recruitment
 
     # the package re-exports functions of the same names as these modules
     distance, laplacian, msdm2, saucd, spectrum, volume = (
         import_module(f"metrics.{m}") for m in ("distance", "laplacian", "msdm2", "saucd",
                                                  "spectrum", "volume"))
     text = {name: (DOCS / f"{name}.md").read_text()
-            for name in ("saucd", "metrics", "distortions", "tournament")}
+            for name in ("saucd", "metrics", "distortions", "tournament", "running-a-study")}
     expected = {
         "saucd": [f"[−{laplacian.COT_CLAMP:g}, {laplacian.COT_CLAMP:g}]",
                   f"{laplacian.AREA_FLOOR:g} · mean(A)", f"{saucd.PAPER_PRUNE:g} · N",
@@ -79,7 +79,13 @@ def test_the_numbers_the_docs_state_are_the_codes():
         "tournament": [f"{scores.AUTO_QUANTILE:.0%}".replace("%", " %") + " quantile",
                        f"{scores.RANDOM_SESSIONS} simulated coin-flip", f"fewer than "
                        f"{scores.MIN_SCREENED} sessions", f"regularization {scores.BT_ALPHA:g}",
-                       f"{scores.BOOTSTRAP} bootstrap", f"over {app.MAX_BODY_BYTES // 1024} KiB"],
+                       f"{scores.BOOTSTRAP} bootstrap", f"over {app.MAX_BODY_BYTES // 1024} KiB",
+                       f"(default {scores.MAX_CATCH_FAILURES}) catch trials"],
+        "running-a-study": [f"at most {recruitment.MAX_ID_LENGTH}\n  characters",
+                            f"({recruitment.CODE_LENGTH} characters",
+                            f"the last {app.PROGRESS_RECENT} judgments",
+                            "`, `".join(app.CATCH_KINDS[:-1]) + f"` or `{app.CATCH_KINDS[-1]}`",
+                            f"`--max-catch-failures K` (default {scores.MAX_CATCH_FAILURES})"],
     }
     for page, needles in expected.items():
         for needle in needles:

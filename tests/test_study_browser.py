@@ -220,3 +220,107 @@ def test_frame_rate_with_three_50k_face_meshes(browser, tmp_path):
     fps = (f1 - f0) / ((t1 - t0) / 1000)
     print(f"study frame rate, three 50,000-face meshes (headless SwiftShader): {fps:.1f} fps")
     assert f1 > f0  # information, not a threshold: software rendering is far slower than a GPU
+
+
+def test_prolific_participant_consents_meets_a_catch_trial_gets_a_code_and_is_resumed(
+        browser, tmp_path, monkeypatch):
+    """Arrive with Prolific's URL fields, accept the consent, answer a short session (4 meshes,
+    12 judgments) with catch trials, see the completion code, come back in a fresh browser with
+    the same PID and be resumed; then the operator's admin page.
+
+    Set ``SHAPE_GRADING_SCREENSHOT_DIR=folder`` to keep the participant and admin screenshots."""
+    from shape_grading.study import app as app_module
+
+    monkeypatch.setattr(app_module.secrets, "randbelow", lambda n: 7 % n)  # catch positions fixed
+    dataset = make_dataset(tmp_path / "dataset", objects=("bunny",),
+                           names=[("smoothness", 4), ("whiteNoise", 1), ("whiteNoise", 2),
+                                  ("impulse", 1)])
+    db = tmp_path / "judgments.sqlite"
+    consent = "Taking part is voluntary.\n<b>You may stop at any time.</b>"
+    app = create_app(dataset, db, admin_token="admin-token-for-the-test", recruitment="prolific",
+                     consent=consent, catch_rate=0.5, target_sessions=2,
+                     completion_url="https://app.prolific.com/submissions/complete?cc={code}")
+    query = "?PROLIFIC_PID=5f3a9c1e2b7d4a6f8e0c1d2b&STUDY_ID=6a1b2c3d4e5f&SESSION_ID=abc123"
+    shots = os.environ.get("SHAPE_GRADING_SCREENSHOT_DIR")
+    with Server(app) as url:
+        page = browser.new_page(viewport={"width": 1280, "height": 860})
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(url + "?PROLIFIC_PID=%7B%7B%25PROLIFIC_PID%25%7D%7D&STUDY_ID=a&SESSION_ID=b")
+        assert "PROLIFIC_PID is malformed" in page.inner_text("#notice")
+        page.goto(url + query)
+        page.wait_for_selector('body[data-phase="form"]')
+        assert page.inner_text("#consent-text") == consent  # as text, not markup
+        page.click("#start")  # not accepted yet: the browser keeps the form
+        page.wait_for_timeout(200)
+        assert page.get_attribute("body", "data-phase") == "form"
+        assert not JudgmentStore(db).subjects()
+        page.check("#consent-box")
+        page.click("#start")
+        wait_ready(page, 0)
+
+        def answer(page, shown, careful=True):
+            s = page.evaluate("() => window.studyState.session")
+            ref = "bunny_reference"
+            catch = ref in (s["left"], s["right"])
+            if catch:
+                side = "left" if s["left"] == ref else "right"
+            else:
+                side = "left" if int(s["left"][-1]) <= int(s["right"][-1]) else "right"
+            page.keyboard.press("ArrowLeft" if side == "left" else "ArrowRight")
+            page.wait_for_function(f"() => window.studyShown > {shown} || "
+                                   "document.body.dataset.phase === 'finished'", timeout=15000)
+            return catch
+
+        catches, shown = 0, page.evaluate("() => window.studyShown")
+        while page.evaluate("() => window.studyState.session.judged") < 5:
+            catches += answer(page, shown)
+            shown += 1
+            if catches and shots and not Path(shots, "participant.png").exists():
+                page.wait_for_timeout(300)
+                Path(shots).mkdir(parents=True, exist_ok=True)
+                page.screenshot(path=str(Path(shots, "participant.png")))
+        # the same PID in a fresh browser (no localStorage): resumed where they were, no form
+        judged = page.evaluate("() => window.studyState.session.judged")
+        page.close()
+        context = browser.new_context(viewport={"width": 1280, "height": 860})
+        page = context.new_page()
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(url + query)
+        wait_ready(page, judged)
+        shown = page.evaluate("() => window.studyShown")
+        while page.get_attribute("body", "data-phase") == "trial":
+            catches += answer(page, shown)
+            shown += 1
+        page.wait_for_selector('body[data-phase="finished"]')
+        code = page.inner_text("#completion-code")
+        assert len(code) == 8
+        assert page.get_attribute("#completion-link", "href") == \
+            f"https://app.prolific.com/submissions/complete?cc={code}"
+        page.goto(url + query)  # back once more: finished, same code
+        page.wait_for_selector('body[data-phase="finished"]')
+        assert page.inner_text("#completion-code") == code
+        context.close()
+
+        store = JudgmentStore(db)
+        (subject,) = store.subjects()
+        (session,) = store.sessions()
+        assert subject["completion_code"] == code and subject["consent_at"]
+        assert session["complete"] and session["n_judgments"] == 12
+        trials = store.catch_trials(session["id"])
+        assert catches == len(trials) >= 1 and all(c["correct"] for c in trials)
+
+        # the operator's page with the admin token
+        admin = browser.new_page(viewport={"width": 1100, "height": 700})
+        admin.on("pageerror", lambda e: errors.append(str(e)))
+        admin.goto(url + "admin")
+        admin.fill("#token", "admin-token-for-the-test")
+        admin.click("#login button")
+        admin.wait_for_selector('body[data-phase="progress"]')
+        assert admin.inner_text("#started") == "1" and admin.inner_text("#finished") == "1"
+        assert admin.inner_text("#catch") == f"0 of {len(trials)}"
+        assert "bunny\t1\t0\t2\t50 %" in admin.inner_text("#objects")
+        if shots:
+            admin.screenshot(path=str(Path(shots, "admin.png")), full_page=True)
+        admin.close()
+    assert not errors, errors

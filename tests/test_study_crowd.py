@@ -3,18 +3,15 @@ careless-answering rules of ``scores``, the admin progress, group commit, the se
 from __future__ import annotations
 
 import asyncio
-import importlib.util
 import io
-import json
 import os
 import sqlite3
-import sys
 import zipfile
-from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 
+from conftest import load_benchmark
 from shape_grading.benchmark.report import rejections_note
 from shape_grading.study import app as app_module
 from shape_grading.study.app import create_app, reference_name
@@ -27,7 +24,6 @@ ADMIN = "crowd-admin-token"
 PID, STUDY, SESSION = "5f3a9c1e2b7d4a6f8e0c1d2b", "6a1b2c3d4e5f6a7b8c9d0e1f", "sess_0001"
 FIELDS = {"PROLIFIC_PID": PID, "STUDY_ID": STUDY, "SESSION_ID": SESSION}
 CONSENT = "Taking part is voluntary.\n<b>Not bold</b> & you may stop at any time."
-SCREENING = Path(__file__).resolve().parent.parent / "benchmarks" / "crowd_screening.py"
 
 
 @pytest.fixture(scope="module")
@@ -218,11 +214,7 @@ def test_catch_trials_are_recorded_apart_and_never_score(dataset, tmp_path, fixe
 
 @pytest.fixture(scope="module")
 def screening():
-    spec = importlib.util.spec_from_file_location("crowd_screening", SCREENING)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["crowd_screening"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("crowd_screening")
 
 
 def test_a_random_clicker_fails_catch_trials_and_scores_rejects_it(screening, one_object,

@@ -3,27 +3,19 @@ HTTP on 127.0.0.1, a few simulated subjects driving the page's endpoints concurr
 bounded version of benchmarks/bench_study.py)."""
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
+from conftest import load_benchmark
 from test_study_api import make_dataset
 
 pytest.importorskip("uvicorn")
-BENCH = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_study.py"
 SUBJECTS = 3
 PER_SESSION = 84  # 6 Swiss rounds × 14 pairs of 28 meshes
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_study", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bench_study"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("bench_study")
 
 
 @pytest.fixture(scope="module")
