@@ -201,6 +201,10 @@ class Answer:
         return f"{self.method} {self.path}: {self.status_code} {self.text[:300]}"
 
 
+class _ClosedBeforeAnswer(Exception):
+    """The connection closed (or was reset) before any byte of the answer arrived."""
+
+
 class Http:
     """One keep-alive HTTP/1.1 connection to the server (bodies with Content-Length only, as
     uvicorn sends them); a lost connection raises httpx.TransportError and is reopened by the
@@ -212,6 +216,21 @@ class Http:
         self.reader = self.writer = None
 
     async def request(self, method: str, path: str, body: bytes = b"", headers=None) -> Answer:
+        """Send one request; a kept-alive connection the server has closed meanwhile (uvicorn
+        closes idle ones after 5 s) is replaced first, and a request that met such a close
+        before any byte of an answer is sent once more on a new connection, as browsers do."""
+        reused = self.writer is not None
+        if reused and self.reader.at_eof():
+            self.close()
+            reused = False
+        for attempt in (1, 2):
+            try:
+                return await self._send(method, path, body, headers)
+            except _ClosedBeforeAnswer as exc:
+                if not reused or attempt == 2:
+                    raise httpx.TransportError(f"{method} {path}: {exc}") from None
+
+    async def _send(self, method: str, path: str, body: bytes, headers) -> Answer:
         try:
             if self.writer is None:
                 self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
@@ -221,7 +240,13 @@ class Http:
                 head.append("Content-Type: application/json")
             head += [f"{k}: {v}" for k, v in (headers or {}).items()]
             self.writer.write(("\r\n".join(head) + "\r\n\r\n").encode() + body)
-            raw = await self.reader.readuntil(b"\r\n\r\n")
+            try:
+                raw = await self.reader.readuntil(b"\r\n\r\n")
+            except asyncio.IncompleteReadError as exc:
+                if exc.partial:
+                    raise
+                self.close()
+                raise _ClosedBeforeAnswer("connection closed before an answer") from None
             lines = raw.decode("latin-1").split("\r\n")
             status = int(lines[0].split(" ", 2)[1])
             fields = {k.strip().lower(): v.strip() for k, _, v in
@@ -232,6 +257,9 @@ class Http:
             if fields.get("connection", "").lower() == "close":
                 self.close()
             return Answer(method, path, status, content)
+        except (ConnectionResetError, BrokenPipeError) as exc:
+            self.close()
+            raise _ClosedBeforeAnswer(repr(exc)) from None
         except (OSError, asyncio.IncompleteReadError, asyncio.LimitOverrunError, ValueError) as exc:
             self.close()
             raise httpx.TransportError(f"{method} {path}: {exc!r}") from None
@@ -385,6 +413,8 @@ def run_phase(dataset: Path, work: Path, n_subjects: int, kill_at: float | None 
     """One phase on a fresh database; returns its figures (and the verification when killed)."""
     work.mkdir(parents=True, exist_ok=True)
     db = work / "judgments.sqlite"
+    for stale in (db, db.with_name(db.name + "-wal"), db.with_name(db.name + "-shm")):
+        stale.unlink(missing_ok=True)  # a fresh database, also in a reused --work folder
     server = StudyServer(dataset, db, free_port(), work)
     record: dict = {"subjects": n_subjects, "startup_seconds": server.start(),
                     "load_average_start": os.getloadavg()[0]}

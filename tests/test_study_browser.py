@@ -251,6 +251,7 @@ def test_prolific_participant_consents_meets_a_catch_trial_gets_a_code_and_is_re
         page.goto(url + query)
         page.wait_for_selector('body[data-phase="form"]')
         assert page.inner_text("#consent-text") == consent  # as text, not markup
+        assert not page.is_visible("#trial") and page.is_visible("#consent-box")
         page.click("#start")  # not accepted yet: the browser keeps the form
         page.wait_for_timeout(200)
         assert page.get_attribute("body", "data-phase") == "form"
