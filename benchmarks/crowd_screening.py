@@ -70,7 +70,8 @@ def crowd(dataset: Path, db: Path, subjects: int, careless_share: float, catch_r
     rng = random.Random(seed)
     careless = set(rng.sample(range(subjects), round(careless_share * subjects)))
     client = TestClient(create_app(dataset, db, recruitment="prolific", consent=CONSENT,
-                                   catch_rate=catch_rate, admin_token="crowd-screening"))
+                                   catch_rate=catch_rate, admin_token="crowd-screening",
+                                   seed=seed))
     for i in range(subjects):
         play(client, i, i in careless, random.Random(f"{seed}:{i}"))
     return sorted(careless)

@@ -148,6 +148,10 @@ def test_report_tables_provenance_and_page(tiny, tmp_path):
     assert len(paired) == 5 * 4  # every ordered pair of the 5 available metrics
     assert json.loads((out / "report.json").read_text())["counts"]["unavailable_metrics"] == \
         ["ssfid"]
+    # how many sessions each screening rule rejected (the sidecar of ``scores``)
+    screening = json.loads((out / "report.json").read_text())["screening"]
+    assert screening.startswith("6 of 6 complete sessions counted; rejected: 0 for catch trials")
+    assert f"<p>Sessions: {screening}.</p>" in page
 
 
 def test_report_without_learned_weights_marks_saucd_weighted_unavailable(tiny, tmp_path):

@@ -223,22 +223,19 @@ def test_frame_rate_with_three_50k_face_meshes(browser, tmp_path):
 
 
 def test_prolific_participant_consents_meets_a_catch_trial_gets_a_code_and_is_resumed(
-        browser, tmp_path, monkeypatch):
+        browser, tmp_path):
     """Arrive with Prolific's URL fields, accept the consent, answer a short session (4 meshes,
     12 judgments) with catch trials, see the completion code, come back in a fresh browser with
     the same PID and be resumed; then the operator's admin page.
 
     Set ``SHAPE_GRADING_SCREENSHOT_DIR=folder`` to keep the participant and admin screenshots."""
-    from shape_grading.study import app as app_module
-
-    monkeypatch.setattr(app_module.secrets, "randbelow", lambda n: 7 % n)  # catch positions fixed
     dataset = make_dataset(tmp_path / "dataset", objects=("bunny",),
                            names=[("smoothness", 4), ("whiteNoise", 1), ("whiteNoise", 2),
                                   ("impulse", 1)])
     db = tmp_path / "judgments.sqlite"
     consent = "Taking part is voluntary.\n<b>You may stop at any time.</b>"
     app = create_app(dataset, db, admin_token="admin-token-for-the-test", recruitment="prolific",
-                     consent=consent, catch_rate=0.5, target_sessions=2,
+                     consent=consent, catch_rate=0.5, target_sessions=2, seed=7,
                      completion_url="https://app.prolific.com/submissions/complete?cc={code}")
     query = "?PROLIFIC_PID=5f3a9c1e2b7d4a6f8e0c1d2b&STUDY_ID=6a1b2c3d4e5f&SESSION_ID=abc123"
     shots = os.environ.get("SHAPE_GRADING_SCREENSHOT_DIR")

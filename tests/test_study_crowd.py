@@ -36,14 +36,9 @@ def one_object(tmp_path_factory):
     return make_dataset(tmp_path_factory.mktemp("crowd_one"), objects=("bunny",))
 
 
-@pytest.fixture
-def fixed_seeds(monkeypatch):
-    """Session seeds (and so catch-trial positions) fixed for the test."""
-    monkeypatch.setattr(app_module.secrets, "randbelow", lambda n: 12345 % n)
-
-
 def prolific(dataset, db, **options):
-    options = {"recruitment": "prolific", "consent": CONSENT, **options}
+    """A Prolific study with consent; session seeds (so catch positions) derived from seed 1."""
+    options = {"recruitment": "prolific", "consent": CONSENT, "seed": 1, **options}
     return TestClient(create_app(dataset, db, admin_token=ADMIN, **options))
 
 
@@ -180,7 +175,7 @@ def test_completion_code_generated_or_given_and_the_link_back(dataset, tmp_path)
         "code": "C1A2B3C4", "url": None}
 
 
-def test_catch_trials_are_recorded_apart_and_never_score(dataset, tmp_path, fixed_seeds):
+def test_catch_trials_are_recorded_apart_and_never_score(dataset, tmp_path):
     db = tmp_path / "j.sqlite"
     client = prolific(dataset, db, catch_rate=0.2)
     created = join(client).json()
@@ -218,7 +213,7 @@ def screening():
 
 
 def test_a_random_clicker_fails_catch_trials_and_scores_rejects_it(screening, one_object,
-                                                                   tmp_path, fixed_seeds):
+                                                                   tmp_path):
     db = tmp_path / "j.sqlite"
     careless = screening.crowd(one_object, db, subjects=5, careless_share=0.2, catch_rate=0.2)
     assert len(careless) == 1
@@ -244,7 +239,7 @@ def test_a_random_clicker_fails_catch_trials_and_scores_rejects_it(screening, on
     assert "1 for response time (median response under 1000 ms)" in rejections_note(fast.sidecar)
 
 
-def test_admin_progress(dataset, tmp_path, fixed_seeds):
+def test_admin_progress(dataset, tmp_path):
     client = prolific(dataset, tmp_path / "j.sqlite", objects_per_subject=1, target_sessions=3,
                       catch_rate=0.2)
     assert client.get("/api/admin/progress").status_code == 401

@@ -233,7 +233,8 @@ class Study:
                  recruitment: str | None = None, consent: str | None = None,
                  completion_code: str | None = None, completion_url: str | None = None,
                  catch_rate: float = 0.0, catch_kinds=CATCH_KINDS,
-                 objects_per_subject: int | None = None, target_sessions: int | None = None):
+                 objects_per_subject: int | None = None, target_sessions: int | None = None,
+                 seed: int | None = None):
         self.dataset = Dataset(dataset_dir)
         if render not in RENDERS:
             raise ShapeGradingError(f"render must be one of {', '.join(RENDERS)}, got {render!r}")
@@ -267,6 +268,7 @@ class Study:
         self.catch_rate = float(catch_rate)
         self.per_subject = min(objects_per_subject or len(self.objects), len(self.objects))
         self.target_sessions = target_sessions
+        self.seed = seed  # None: session seeds from ``secrets``; else derived (simulations, tests)
         self.catch_meshes = {}
         if self.catch_rate > 0:
             for obj in self.objects:
@@ -399,7 +401,7 @@ class Study:
             if obj is None:
                 raise HTTPException(409, "every object of this study is already graded")
             stimuli = [m.name for m in self.dataset.meshes_of(obj)]
-            seed = secrets.randbelow(2**31)
+            seed = self.session_seed(subject_id, obj)
             sub.starting = True
         try:
             sid = await self.writer.run(lambda con: JudgmentStore.insert_session(
@@ -412,6 +414,13 @@ class Study:
                                      "complete": False})
                 sub.tournaments[sid] = SwissTournament(stimuli, rounds=ROUNDS, seed=seed)
                 sub.catches[sid] = {}
+
+    def session_seed(self, subject_id: int, obj: str) -> int:
+        """The tournament seed of a new session (it also places the catch pairs)."""
+        if self.seed is None:
+            return secrets.randbelow(2**31)
+        digest = hashlib.sha256(f"{self.seed}:{subject_id}:{obj}".encode()).digest()
+        return int.from_bytes(digest[:4], "big") & 0x7FFFFFFF
 
     @staticmethod
     def shown(session_id: int, rnd: int, pair: tuple[str, str]) -> tuple[str, str]:
