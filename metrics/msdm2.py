@@ -11,8 +11,11 @@ For one direction (test → reference), at each of ``scales`` scales ``i = 0, 1,
    mesh's bounding box; the normal-cycle curvature tensor of every vertex of both meshes is
    integrated over the sphere of radius ``r`` (:func:`curvature`), and the vertex's curvature is
    ``maxdim · (|k1| + |k2|) / 2``;
-2. every test vertex is projected onto the reference surface (closest point); the reference
-   curvature is interpolated there with the barycentric coordinates of the projection;
+2. every test vertex is projected onto the reference surface (closest point, exact); the
+   reference curvature is interpolated on the matched face as MEPP2 does, with the areas of the
+   triangles that the test vertex itself forms with the face's edges (``interpolation="mepp2"``,
+   the default), or with the barycentric coordinates of the projection
+   (``interpolation="barycentric"``);
 3. around every test vertex, the samples in the sphere of radius ``5 r`` (the vertices reached
    by walking outwards, plus the points where the walked edges leave the sphere) give Gaussian
    weighted (σ = 5r / 2) means, standard deviations and a covariance of the test curvature and
@@ -290,7 +293,7 @@ def _closest_on_triangles(p, a, b, c):
 
 def _project(points: np.ndarray, mesh: _Mesh, chunk: int = 500_000):
     """Closest point on the surface of ``mesh`` for each point: (points, face, barycentric).
-    Exact; among equally close faces, the lowest numbered."""
+    Exact; among equally close faces (the same rounded distance), the lowest numbered."""
     v, f = mesh.v, mesh.f
     tri = v[f]
     centroid = tri.mean(axis=1)
@@ -342,7 +345,7 @@ def _mepp2_weights(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
     return np.where(total > 0, areas / np.where(total > 0, total, 1.0), 1.0 / 3.0)
 
 
-def _one_way(test, reference, scales: int, interpolation: str = "barycentric") -> np.ndarray:
+def _one_way(test, reference, scales: int, interpolation: str = "mepp2") -> np.ndarray:
     """The local MSDM2 map on the test mesh's vertices (test → reference)."""
     t, r = _Mesh(test.vertices, test.faces), _Mesh(reference.vertices, reference.faces)
     n = len(t.v)
@@ -388,7 +391,7 @@ def _one_way(test, reference, scales: int, interpolation: str = "barycentric") -
     return total / scales
 
 
-INTERPOLATIONS = ("barycentric", "mepp2")
+INTERPOLATIONS = ("mepp2", "barycentric")   # the first is the default
 
 
 def _check(scales, interpolation) -> int:
@@ -401,15 +404,17 @@ def _check(scales, interpolation) -> int:
 
 
 def vertex_distortion(test, reference, scales: int = 3, *,
-                      interpolation: str = "barycentric") -> np.ndarray:
+                      interpolation: str = "mepp2") -> np.ndarray:
     """The MSDM2 distortion map: one value per vertex of the test mesh, in its vertex order
     (after :func:`meshinput.as_mesh`); 0 = no difference, typically below 1.
 
     ``interpolation`` is how the reference curvature is read at a test vertex's projection:
-    ``"barycentric"`` (default) with the projection's barycentric coordinates, ``"mepp2"`` with
-    MEPP2's weights (areas of the triangles the unprojected vertex forms with the matched face;
-    where the projection falls on an edge or a vertex of the reference, the face is the lowest
-    numbered of the closest ones, which MEPP2 does not promise).
+    ``"mepp2"`` (default, MEPP2's numbers) weights the matched face's three corner curvatures by
+    the areas of the triangles that the unprojected test vertex forms with the face's edges;
+    ``"barycentric"`` uses the barycentric coordinates of the projection. Where the projection
+    falls on an edge or a vertex of the reference, several faces are equally close: the matched
+    face is then the lowest numbered one (MEPP2 takes whichever its AABB tree returns, see
+    docs/metrics.md); barycentric coordinates give the same value on every such face.
     """
     scales = _check(scales, interpolation)
     return _one_way(as_mesh(test, "test mesh"), as_mesh(reference, "reference mesh"), scales,
@@ -421,12 +426,13 @@ def _pool(local: np.ndarray) -> float:
 
 
 def msdm2(test, reference, direction: str = "symmetric", scales: int = 3, *,
-          interpolation: str = "barycentric") -> float:
+          interpolation: str = "mepp2") -> float:
     """Global MSDM2 of a test mesh against a reference, ≥ 0 (0 = identical, typically below 1).
 
     ``direction="test_to_reference"`` is MEPP2's one-way value (the map on the test mesh, radii
     from the test mesh's bounding box, pooled by the Minkowski mean of order 3);
-    ``"reference_to_test"`` swaps the roles; ``"symmetric"`` (default) is the mean of the two.
+    ``"reference_to_test"`` swaps the roles; ``"symmetric"`` (default, as MEPP2's viewer plugin
+    by default) is the mean of the two. ``interpolation``: see :func:`vertex_distortion`.
     """
     if direction not in DIRECTIONS:
         raise ValueError(f"MSDM2 direction must be one of {DIRECTIONS}, got {direction!r}")

@@ -184,10 +184,11 @@ METRICS: dict[str, Metric] = {m.name: m for m in [
                   "cotan", weighted=True, convention="authors"),
     Metric("msdm2", True, "difference of local curvature statistics, seen at 3 scales",
            "unitless",
-           "MSDM2 (Lavoué 2011): differences of curvature mean, std and covariance over spherical "
-           "neighbourhoods at 3 scales (radii 0.01-0.02 × largest bbox side), test vertices "
-           "matched by projection, Minkowski mean of order 3; mean of both directions",
-           _msdm2, ("direction", "scales")),
+           "MSDM2 (Lavoué 2011) as MEPP2 computes it: differences of curvature mean, std and "
+           "covariance over spherical neighbourhoods at 3 scales (radii 0.01-0.02 × largest bbox "
+           "side), test vertices matched by projection with MEPP2's curvature interpolation, "
+           "Minkowski mean of order 3; mean of both directions",
+           _msdm2, ("direction", "scales", "interpolation")),
     Metric("fmpd", True, "difference of the two surfaces' perceived roughness",
            "[0, 1]",
            "FMPD (Wang, Torkhani & Montanvert 2012): 8·|difference of the global roughness|, the "
