@@ -81,7 +81,7 @@ def test_table_matches_an_independent_aggregation(tmp_path):
     result = compute_scores(store, max_error=1e9, bootstrap=50)
     t = result.table
     assert list(t.columns) == ["object", "kind", "level", "miu", "std", "n_sessions", "observers",
-                               "bt", "bt_ci_low", "bt_ci_high"]
+                               "bt", "bt_ci_low", "bt_ci_high", "jod", "jod_ci_low", "jod_ci_high"]
     expected = pd.DataFrame([store.points(i) for i in ids])
     for r in t.itertuples():
         name = f"{r.object}_{r.kind}_{r.level}"
@@ -89,6 +89,7 @@ def test_table_matches_an_independent_aggregation(tmp_path):
         assert r.std == pytest.approx(expected[name].std(ddof=1))
         assert r.n_sessions == 4 and r.observers == "human"
         assert r.bt_ci_low <= r.bt + 1e-9 and r.bt <= r.bt_ci_high + 1e-9
+        assert r.jod_ci_low <= r.jod + 1e-9 and r.jod <= r.jod_ci_high + 1e-9
     assert [(r.kind, r.level) for r in t.itertuples()] == [(k, lvl) for k in KINDS for lvl in range(1, 5)]
     assert t["bt"].mean() == pytest.approx(0, abs=1e-9)
     n = result.sidecar["n_sessions"]

@@ -27,6 +27,7 @@ many objects it averages.
 from __future__ import annotations
 
 import json
+import math
 import time
 from html import escape
 from pathlib import Path
@@ -236,6 +237,7 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
                "counts": counts, "figure_problems": problems,
                "monotonicity": {m: round(float(v), 6) for m, v in mono_summary["all"].items()},
                "warned_meshes": int(len(warned)),
+               "human_scores": score_rows(human[human["object"].isin(scored)]),
                "seconds": round(time.perf_counter() - started, 2)}
     write_json(out / "report.json", summary)
     index = out / "index.html"
@@ -244,6 +246,38 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
                             _monotonicity_html(mono_summary, warned, labels,
                                                not_applicable_kinds(table))))
     return index
+
+
+SCORE_COLUMNS = ["miu", "std", "n_sessions", "bt", "bt_ci_low", "bt_ci_high",
+                 "jod", "jod_ci_low", "jod_ci_high"]
+
+
+def score_rows(human: pd.DataFrame) -> list[dict]:
+    """Per mesh: object, kind, level and those of SCORE_COLUMNS the scores table has (NaN → None)."""
+    columns = ["object", "kind", "level"] + [c for c in SCORE_COLUMNS if c in human.columns]
+    return [{c: (None if isinstance(v, float) and not math.isfinite(v) else
+                 v.item() if hasattr(v, "item") else v) for c, v in row.items()}
+            for row in human[columns].to_dict(orient="records")]
+
+
+def _scores_html(rows: list[dict]) -> str:
+    """The per-mesh human score table: mean points, Bradley-Terry and JOD with 95 % intervals."""
+    def cell(row, name):
+        v = row.get(name)
+        if v is None:
+            return "<td>n/a</td>"
+        low, high = row.get(f"{name}_ci_low"), row.get(f"{name}_ci_high")
+        ci = f" [{_fmt(low)}, {_fmt(high)}]" if low is not None and high is not None else ""
+        return f"<td>{_fmt(v)}{ci}</td>"
+
+    body = "".join(f"<tr><th>{escape(str(r['object']))}</th><td>{escape(str(r['kind']))}</td>"
+                   f"<td>{r['level']}</td>" + cell(r, "miu") + cell(r, "bt") + cell(r, "jod")
+                   + "</tr>" for r in rows)
+    return ("<h2>Human scores</h2><p class=small>Per mesh: mean Swiss points (miu), "
+            "Bradley-Terry log-strength (bt) and Thurstone JOD (1 JOD = 75 % preference, as "
+            "pwcmp), the latter two with 95 % bootstrap intervals over sessions.</p>"
+            "<table><tr><th>object</th><th>kind</th><th>level</th><th>miu</th><th>bt</th>"
+            f"<th>jod</th></tr>{body}</table>")
 
 
 def _scope(scored: list[str], unscored: list[str]) -> str | None:
@@ -406,6 +440,7 @@ def _page(ds, tidy, labels, note, simulation, written, kinds, paired, weights_do
             parts.append(_img("kinds_srocc", "Heat map of the per-kind SROCC: one row per "
                               "metric, one column per distortion kind, averaged over objects"))
     parts.append(monotonic_html)
+    parts.append(_scores_html(summary["human_scores"]))
     if weights_doc is not None:
         parts.append("<h2>Learned weights (human-adjusted SAUCD)</h2>"
                      + (_img("weights", "Learned SAUCD weight at each knot: the fit on all "

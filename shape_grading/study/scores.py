@@ -46,8 +46,9 @@ MIN_SCREENED = 3  # with two sessions the errors are equal: no telling which one
 RANDOM_SESSIONS = 1000
 BT_ALPHA = 0.01
 BOOTSTRAP = 200
+JOD_PRIOR, JOD_REGULARIZATION = "gaussian", "mean0"  # pwcmp's defaults
 COLUMNS = ["object", "kind", "level", "miu", "std", "n_sessions", "observers",
-           "bt", "bt_ci_low", "bt_ci_high"]
+           "bt", "bt_ci_low", "bt_ci_high", "jod", "jod_ci_low", "jod_ci_high"]
 SIDECAR_FORMAT = "shape-grading-human-scores/1"
 
 
@@ -109,23 +110,36 @@ def bradley_terry(wins: np.ndarray, initial=None) -> np.ndarray:
     return params - params.mean()
 
 
-def bt_with_bootstrap(per_session: np.ndarray, reps: int, rng: np.random.Generator
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Estimate and 95 % percentile interval from per-session win matrices (sessions × m × m),
-    resampling sessions with replacement."""
+def _jod(wins: np.ndarray, initial=None) -> np.ndarray:
+    """pwcmp-style JOD (:mod:`.jod`, loads scipy: imported here to keep the module light)."""
+    from .jod import jod_scale
+
+    return jod_scale(wins, JOD_PRIOR, JOD_REGULARIZATION, initial)
+
+
+FITS = {"bt": bradley_terry, "jod": _jod}
+
+
+def fit_with_bootstrap(per_session: np.ndarray, reps: int, rng: np.random.Generator
+                       ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per model of ``FITS``: estimate and 95 % percentile interval from per-session win matrices
+    (sessions × m × m), resampling sessions with replacement (the same resamples for every
+    model; each replicate's fit starts from the estimate)."""
     n_sessions, n_items = per_session.shape[:2]
     nan = np.full(n_items, np.nan)
     if n_sessions == 0:
-        return nan, nan, nan
-    estimate = bradley_terry(per_session.sum(axis=0))
+        return {name: (nan, nan, nan) for name in FITS}
+    estimates = {name: fit(per_session.sum(axis=0)) for name, fit in FITS.items()}
     if reps <= 0 or n_sessions < 2:
-        return estimate, nan, nan
-    draws = np.empty((reps, n_items))
+        return {name: (e, nan, nan) for name, e in estimates.items()}
+    draws = {name: np.empty((reps, n_items)) for name in FITS}
     for r in range(reps):
         counts = np.bincount(rng.integers(n_sessions, size=n_sessions), minlength=n_sessions)
-        draws[r] = bradley_terry(np.tensordot(counts, per_session, axes=1), estimate)
-    low, high = np.percentile(draws, [2.5, 97.5], axis=0)
-    return estimate, low, high
+        wins = np.tensordot(counts, per_session, axes=1)
+        for name, fit in FITS.items():
+            draws[name][r] = fit(wins, estimates[name])
+    return {name: (estimates[name], *np.percentile(draws[name], [2.5, 97.5], axis=0))
+            for name in FITS}
 
 
 # ---- aggregation ------------------------------------------------------------------------
@@ -212,13 +226,13 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
             for j in store.judgments(s["id"]):
                 loser = j["mesh_b"] if j["winner"] == j["mesh_a"] else j["mesh_a"]
                 wins[n, index[j["winner"]], index[loser]] += 1
-        bt, low, high = bt_with_bootstrap(wins, bootstrap,
-                                          np.random.default_rng(_object_seed(seed, obj)))
+        fits = fit_with_bootstrap(wins, bootstrap, np.random.default_rng(_object_seed(seed, obj)))
+        (bt, low, high), (jod, jod_low, jod_high) = fits["bt"], fits["jod"]
         std = kept_points.std(axis=0, ddof=1) if len(kept) > 1 else np.full(len(meshes), np.nan)
         for i, m in enumerate(meshes):
             kind, level = split_mesh_name(obj, m)
             rows.append((obj, kind, level, kept_points[:, i].mean(), std[i], len(kept), observers,
-                         bt[i], low[i], high[i]))
+                         bt[i], low[i], high[i], jod[i], jod_low[i], jod_high[i]))
         objects_info[obj]["sessions_with_choices"] = len(played)
     table = pd.DataFrame(rows, columns=COLUMNS)
     sidecar = _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions, status,
@@ -259,6 +273,12 @@ def _sidecar(store, dataset_dir, max_error, bootstrap, seed, sessions, status, p
                   "scale": "log-strength, mean 0 per object",
                   "bootstrap": {"replicates": bootstrap, "unit": "session",
                                 "interval": "95% percentile", "seed": seed}},
+        "jod": {"name": "thurstone case V (JOD)", "fit": "shape_grading.study.jod.jod_scale, as pwcmp pw_scale",
+                "prior": JOD_PRIOR, "regularization": JOD_REGULARIZATION,
+                "scale": "JOD: 1 = 75 % preference; mean ~0 per object",
+                "bootstrap": {"replicates": bootstrap, "unit": "session",
+                              "interval": "95% percentile", "seed": seed,
+                              "resamples": "the same as bradley-terry's"}},
         "objects": objects_info,
         "sessions": per_session,
         "database": str(store.path),
