@@ -24,6 +24,7 @@ COMMANDS = {
     "distort": ("shape_grading.dataset.distort", "apply one Table 1 distortion to any mesh, as build does"),
     "simulate": ("shape_grading.study.simulate", "play tournament sessions with simulated observers"),
     "scores": ("shape_grading.study.scores", "aggregate judgments into human scores"),
+    "plan-study": ("shape_grading.benchmark.plan", "how many subjects a study needs, by simulation"),
     "train-weights": ("shape_grading.benchmark.train", "learn human-adjusted SAUCD weights"),
     "report": ("shape_grading.benchmark.report", "correlation tables, figures and index.html"),
     "run": ("shape_grading.run", "the main job: build, measure, score, train, report"),
