@@ -143,3 +143,21 @@ def test_metric_oracle_errors(tmp_path):
     with pytest.raises(ShapeGradingError, match="--subjects"):
         simulate(ds, db, 0)
     assert JudgmentStore(db).sessions() == []
+
+
+@pytest.mark.parametrize("design", ["asap", "random"])
+def test_simulate_with_another_design_stores_and_scores_its_sessions(tmp_path, design):
+    ds = fake_dataset(tmp_path / "ds", objects=("cow",))
+    db = tmp_path / "j.sqlite"
+    assert cli.main(["simulate", "--dataset", str(ds), "--db", str(db), "--subjects", "3",
+                     "--design", design, "--noise", "0.3"]) == 0
+    store = JudgmentStore(db)
+    sessions = store.sessions()
+    assert {s["design"] for s in sessions} == {design} and all(s["complete"] for s in sessions)
+    assert all(len(store.judgments(s["id"])) == 84 for s in sessions)
+    assert all(f"design={design}" in s["label"] for s in sessions)
+    t = store.tournament(sessions[0]["id"])
+    assert type(t).__module__.endswith(f"designs.{design}")
+    table = compute_scores(store, max_error=1e9, bootstrap=0).table
+    worst = table[table.level == 4].jod.mean()
+    assert table[table.level == 1].jod.mean() > worst

@@ -189,7 +189,8 @@ def test_upgrade_from_schema_version_1(tmp_path):
     con.close()
 
     store = JudgmentStore(path)
-    assert store.schema_version() == 2
+    assert store.schema_version() == SCHEMA_VERSION
+    assert all(s["design"] == "swiss" for s in store.sessions())
     for sid, t in expected.items():
         assert store.tournament(sid).to_dict() == t.to_dict()
         assert [j["position"] for j in store.judgments(sid)] == list(range(len(t.history)))

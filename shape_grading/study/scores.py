@@ -39,7 +39,7 @@ from ..errors import ShapeGradingError
 from ..fileio import write_json, write_text
 from . import subjects
 from .store import JudgmentStore
-from .tournament import SwissTournament
+from . import designs
 
 AUTO_QUANTILE = 0.01
 MIN_SCREENED = 3  # with two sessions the errors are equal: no telling which one is off
@@ -77,13 +77,15 @@ def screening_errors(points: np.ndarray) -> np.ndarray:
     return ((points - others) ** 2).mean(axis=1)
 
 
-def random_sessions(n_meshes: int, rounds: int, reps: int, seed: int) -> np.ndarray:
-    """Points (reps × n_meshes) of tournaments whose every choice is a fair coin flip."""
+def random_sessions(n_meshes: int, rounds: int, reps: int, seed: int,
+                    design: str = designs.DEFAULT) -> np.ndarray:
+    """Points (reps × n_meshes) of sessions of ``design`` whose every choice is a fair coin flip."""
     rng = np.random.default_rng([seed, n_meshes, rounds])
     names = [str(i) for i in range(n_meshes)]
     out = np.empty((reps, n_meshes))
+    session = designs.get(design).Session
     for r in range(reps):
-        t = SwissTournament(names, rounds=rounds, seed=int(rng.integers(2**63)))
+        t = session(names, rounds=rounds, seed=int(rng.integers(2**63)))
         while not t.complete:
             for a, b in t.pending():
                 t.record((a, b), (a, b)[rng.integers(2)])
@@ -194,15 +196,19 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
                                         f"than session {group[0]['id']}")
         if len({s["rounds"] for s in group}) > 1:
             raise ShapeGradingError(f"object {obj!r}: sessions with different numbers of rounds")
+        if len({s["design"] for s in group}) > 1:
+            raise ShapeGradingError(f"object {obj!r}: sessions of different pair designs "
+                                    f"({', '.join(sorted({s['design'] for s in group}))}); "
+                                    "score them separately")
         stored = [store.points(s["id"]) for s in group]
         points = np.array([[p[m] for m in meshes] for p in stored], float)
         errors = screening_errors(points)
         if max_error is not None:
             thresholds = np.full(len(group), float(max_error))
         else:
-            key = (len(meshes), group[0]["rounds"])
+            key = (len(meshes), group[0]["rounds"], group[0]["design"])
             if key not in nulls and len(group) >= MIN_SCREENED:
-                nulls[key] = random_sessions(*key, RANDOM_SESSIONS, seed)
+                nulls[key] = random_sessions(key[0], key[1], RANDOM_SESSIONS, seed, key[2])
             thresholds = auto_thresholds(points, nulls.get(key))
         accepted = ~(errors > thresholds)  # NaN error (lone session) → accepted, unscreened
         for s, e, th, ok in zip(group, errors, thresholds, accepted):

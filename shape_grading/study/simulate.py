@@ -33,6 +33,7 @@ from ..dataset.reader import Dataset
 from ..errors import ShapeGradingError
 from ..outputs import (MEASURE_TABLE, metric_directions, pipeline_path, read_measure_table,
                        recorded_directions)
+from . import designs
 from .store import JudgmentStore
 
 
@@ -98,13 +99,16 @@ def latent_quality(dataset: Dataset, oracle: str = "levels", measure=None) -> di
     return out
 
 
-def subject_label(oracle: str, noise: float, seed: int, index: int) -> str:
-    return f"sim:{oracle}:noise={noise:g}:seed={seed}:{index}"
+def subject_label(oracle: str, noise: float, seed: int, index: int,
+                  design: str = designs.DEFAULT) -> str:
+    tag = "" if design == designs.DEFAULT else f"design={design}:"
+    return f"sim:{oracle}:noise={noise:g}:seed={seed}:{tag}{index}"
 
 
 def simulate(dataset_dir, db_path, subjects: int, oracle: str = "levels", noise: float = 0.5,
-             seed: int = 0, measure=None) -> dict:
-    """Play ``subjects`` simulated subjects × every object into ``db_path``.
+             seed: int = 0, measure=None, design: str = designs.DEFAULT) -> dict:
+    """Play ``subjects`` simulated subjects × every object into ``db_path``, their sessions'
+    pairs drawn by ``design`` (:mod:`.designs`).
 
     Returns counts: subjects, sessions (played to completion by this call), judgments.
     """
@@ -112,6 +116,7 @@ def simulate(dataset_dir, db_path, subjects: int, oracle: str = "levels", noise:
         raise ShapeGradingError(f"--subjects must be at least 1, got {subjects}")
     if not (math.isfinite(noise) and noise >= 0):
         raise ShapeGradingError(f"--noise must be a non-negative number, got {noise}")
+    designs.get(design)  # an unknown design is refused before any work
     dataset = Dataset(dataset_dir)
     quality = latent_quality(dataset, oracle, measure)
     store = JudgmentStore(db_path, durable=False)  # regenerable data: no fsync per choice
@@ -122,7 +127,7 @@ def simulate(dataset_dir, db_path, subjects: int, oracle: str = "levels", noise:
     played = judged = 0
     work = [(i, k, obj) for i in range(subjects) for k, obj in enumerate(dataset.objects)]
     for i, k, obj in tqdm(work, desc="simulated sessions", unit="session", leave=False):
-        label = subject_label(oracle, noise, seed, i)
+        label = subject_label(oracle, noise, seed, i, design)
         if label not in existing:
             existing[label] = store.add_subject(label=label, simulated=True)
         subject = existing[label]
@@ -135,7 +140,7 @@ def simulate(dataset_dir, db_path, subjects: int, oracle: str = "levels", noise:
         else:
             session_seed = int(np.random.default_rng([seed, i, k]).integers(2**31))
             sid = store.start_session(subject, obj, [m.name for m in dataset.meshes_of(obj)],
-                                      seed=session_seed)
+                                      seed=session_seed, design=design)
         q = quality[obj]
         t = store.tournament(sid)
         while not t.complete:
@@ -164,6 +169,10 @@ def add_arguments(parser) -> None:
                         "per comparison, in units of the latent spread (quality is z-scored per "
                         "object); 0 = noiseless (default 0.5)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--design", choices=designs.DESIGNS, default=designs.DEFAULT,
+                        help="how a session picks its pairs: swiss (the paper's tournament, "
+                        "default), asap (active sampling by expected information gain) or "
+                        "random; every design spends a Swiss session's number of judgments")
     parser.add_argument("--measure", help="metrics table (CSV or Parquet) for a metric oracle "
                         "(default: DATASET/measure/metrics.csv, or OUT/measure/metrics.csv "
                         "for a dataset that 'run' built in OUT/dataset)")
@@ -171,7 +180,7 @@ def add_arguments(parser) -> None:
 
 def main(args) -> int:
     done = simulate(args.dataset, args.db, args.subjects, args.oracle, args.noise, args.seed,
-                    args.measure)
+                    args.measure, args.design)
     print(f"simulated observers: {done['subjects']} subjects, {done['sessions']} sessions played "
           f"({done['judgments']} judgments) -> {args.db}")
     return 0

@@ -18,7 +18,8 @@ Tables (schema version 2, kept in ``meta.schema_version``):
   source, source_error)`` — ``stimuli`` is a JSON list of mesh names; ``status`` is ``active``,
   ``complete`` (all rounds judged) or ``imported`` (final points read from a published file;
   no pairwise judgments); ``accepted`` / ``source`` / ``source_error`` hold an imported file's
-  screening flag (1 = T, 0 = F), file name and raw error token, NULL for played sessions.
+  screening flag (1 = T, 0 = F), file name and raw error token, NULL for played sessions;
+  ``design`` (schema 3) names the pair design (:mod:`.designs`, ``swiss`` for older files).
 - ``judgments(id, session_id, round, position, mesh_a, mesh_b, winner, created, response_ms)``
   — ``position`` is the 0-based order of recording within the session.
 - ``imported_points(session_id, position, mesh, points)`` — final points of imported sessions,
@@ -40,9 +41,10 @@ from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
 from ..errors import ShapeGradingError
+from . import designs
 from .tournament import SwissTournament, TournamentError
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 RENDERS = ("diffuse", "mid", "specular")
 BUSY_TIMEOUT_MS = 30_000
 
@@ -103,8 +105,14 @@ CREATE INDEX sessions_object ON sessions(object);
 UPDATE meta SET value = '2' WHERE key = 'schema_version';
 """
 
+# Version 2 -> 3: the pair design of each session (sessions before it are Swiss).
+_UPGRADE_2_TO_3 = """
+ALTER TABLE sessions ADD COLUMN design TEXT NOT NULL DEFAULT 'swiss';
+UPDATE meta SET value = '3' WHERE key = 'schema_version';
+"""
+
 # from-version -> script bringing the file to from-version + 1
-_UPGRADES = {1: _UPGRADE_1_TO_2}
+_UPGRADES = {1: _UPGRADE_1_TO_2, 2: _UPGRADE_2_TO_3}
 
 
 class StoreError(ShapeGradingError):
@@ -228,16 +236,20 @@ class JudgmentStore:
             raise StoreError(f"render must be one of {', '.join(RENDERS)}, got {render!r}")
 
     def start_session(self, subject_id: int, object: str, stimuli: Sequence[str], seed: int,
-                      render: str = "diffuse", rounds: int = 6) -> int:
-        """A new session of ``subject_id`` grading ``stimuli`` (mesh names) of ``object``."""
+                      render: str = "diffuse", rounds: int = 6,
+                      design: str = designs.DEFAULT) -> int:
+        """A new session of ``subject_id`` grading ``stimuli`` (mesh names) of ``object``, its
+        pairs drawn by ``design`` (:mod:`.designs`; the paper's Swiss system by default)."""
         self._check_session_fields(object, render)
-        t = SwissTournament(stimuli, rounds=rounds, seed=seed)  # validates stimuli/rounds/seed
+        # validates design/stimuli/rounds/seed
+        t = designs.get(design).Session(stimuli, rounds=rounds, seed=seed)
         with self._write() as con:
             self._check_subject(con, subject_id)
             cur = con.execute(
                 "INSERT INTO sessions (subject_id, object, stimuli, rounds, seed, render, created,"
-                " status) VALUES (?, ?, ?, ?, ?, ?, ?, 'active')",
-                (subject_id, object, json.dumps(list(t.stimuli)), t.rounds, t.seed, render, _now()))
+                " status, design) VALUES (?, ?, ?, ?, ?, ?, ?, 'active', ?)",
+                (subject_id, object, json.dumps(list(t.stimuli)), t.rounds, t.seed, render, _now(),
+                 design))
             return int(cur.lastrowid)
 
     def import_session(self, subject_id: int, object: str, points: Mapping[str, int], *,
@@ -272,7 +284,7 @@ class JudgmentStore:
         """Every session (of ``object`` if given), oldest first, with its subject's fields.
 
         Keys: id, subject_id, label, simulated, age_band, gender, object, stimuli (list), rounds,
-        seed, render, created, status, complete (bool), imported (bool), accepted, source,
+        seed, render, design, created, status, complete (bool), imported (bool), accepted, source,
         source_error, n_judgments.
         """
         sql = ("SELECT s.*, u.label, u.simulated, u.age_band, u.gender,"
@@ -304,7 +316,8 @@ class JudgmentStore:
         if row["status"] == "imported":
             raise TournamentError(f"session {session_id} was imported with final points only; "
                                   "it has no tournament to replay or continue")
-        t = SwissTournament(json.loads(row["stimuli"]), rounds=row["rounds"], seed=row["seed"])
+        session = designs.get(row["design"]).Session
+        t = session(json.loads(row["stimuli"]), rounds=row["rounds"], seed=row["seed"])
         for j in con.execute("SELECT round, mesh_a, mesh_b, winner FROM judgments"
                              " WHERE session_id = ? ORDER BY position", (session_id,)):
             if j["round"] != t.round:
