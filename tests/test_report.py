@@ -146,8 +146,15 @@ def test_report_tables_provenance_and_page(tiny, tmp_path):
         np.degrees(trimesh.creation.icosphere(1).face_angles.min()))
     paired = pd.read_csv(out / "paired_tests.csv")
     assert len(paired) == 5 * 4  # every ordered pair of the 5 available metrics
-    assert json.loads((out / "report.json").read_text())["counts"]["unavailable_metrics"] == \
-        ["ssfid"]
+    summary = json.loads((out / "report.json").read_text())
+    assert summary["counts"]["unavailable_metrics"] == ["ssfid"]
+    # the per-mesh score table: report.json and the page carry miu, bt and jod as scores wrote them
+    human = pd.read_csv(scores_csv)
+    rows = summary["human_scores"]
+    assert len(rows) == len(human) and {"miu", "bt", "jod", "jod_ci_low"} <= set(rows[0])
+    first = human.iloc[0]
+    assert rows[0]["jod"] == pytest.approx(first.jod) and rows[0]["jod_ci_low"] is None
+    assert "<h2>Human scores</h2>" in page and f"<td>{first.jod:.3f}</td>" in page
 
 
 def test_report_without_learned_weights_marks_saucd_weighted_unavailable(tiny, tmp_path):
