@@ -458,3 +458,23 @@ def test_a_loopback_study_answers_only_to_loopback_host_names(dataset, db, monke
     assert TestClient(app, base_url="http://127.0.0.1:8123").get("/").status_code == 200
     assert TestClient(app, base_url="http://localhost:8123").get("/").status_code == 200
     assert TestClient(app, base_url="http://evil.example:8123").get("/").status_code == foreign_host_status
+
+
+def test_a_study_served_with_the_asap_design_plays_asap_sessions(dataset, db):
+    client = TestClient(create_app(dataset, db, admin_token=ADMIN, design="asap"))
+    assert client.get("/api/config").json()["design"] == "asap"
+    token, state = new_subject(client)
+    assert state["session"]["total"] == 84
+    first_round = []
+    for k in range(84):
+        if state["session"]["round"] == 1:
+            first_round.append(frozenset((state["session"]["left"], state["session"]["right"])))
+        r = judge(client, token, state)
+        assert r.status_code == 200, r.text
+        state = r.json()
+    assert state["objects_done"] == 1
+    assert len(first_round) == 27 == len(set(first_round))  # a spanning tree of the 28 meshes
+    (session,) = JudgmentStore(db).sessions()
+    assert session["design"] == "asap" and session["complete"]
+    with pytest.raises(ShapeGradingError, match="unknown design"):
+        create_app(dataset, db, design="elo")

@@ -41,6 +41,7 @@ from ..dataset.reader import Dataset
 from ..errors import ShapeGradingError
 from ..meshio import load_mesh
 from .store import RENDERS, JudgmentStore
+from . import designs
 from .tournament import TournamentError
 from . import export, meshbuf
 
@@ -177,7 +178,10 @@ class TokenTable:
 class Study:
     """Everything the routes share: dataset, store, tokens, objects, render style."""
 
-    def __init__(self, dataset_dir, db_path, objects=None, render="diffuse"):
+    def __init__(self, dataset_dir, db_path, objects=None, render="diffuse",
+                 design=designs.DEFAULT):
+        designs.get(design)  # an unknown design is refused at start-up
+        self.design = design
         self.dataset = Dataset(dataset_dir)
         if render not in RENDERS:
             raise ShapeGradingError(f"render must be one of {', '.join(RENDERS)}, got {render!r}")
@@ -249,7 +253,7 @@ class Study:
                 raise HTTPException(409, "every object of this study is already graded")
             stimuli = [m.name for m in self.dataset.meshes_of(obj)]
             self.store.start_session(subject_id, obj, stimuli, seed=secrets.randbelow(2**31),
-                                     render=self.render, rounds=ROUNDS)
+                                     render=self.render, rounds=ROUNDS, design=self.design)
 
     @staticmethod
     def shown(session_id: int, rnd: int, pair: tuple[str, str]) -> tuple[str, str]:
@@ -307,13 +311,13 @@ class Study:
 
 
 def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token=None,
-               allowed_hosts=None) -> FastAPI:
+               allowed_hosts=None, design=designs.DEFAULT) -> FastAPI:
     """The study's FastAPI app; ``app.state.admin_token`` guards ``/api/admin/*``.
 
     ``allowed_hosts``: Host header names accepted (others get 400), which stops DNS-rebinding
     pages from reaching a loopback-bound study; None accepts any host.
     """
-    study = Study(dataset_dir, db_path, objects, render)
+    study = Study(dataset_dir, db_path, objects, render, design)
     app = FastAPI(title="Shape Grading study", docs_url=None, redoc_url=None, openapi_url=None)
     if allowed_hosts is not None:
         app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(allowed_hosts))
@@ -370,6 +374,7 @@ def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token
     @app.get("/api/config")
     def config():
         return {"render": study.render, "objects": study.objects, "rounds": ROUNDS,
+                "design": study.design,
                 "age_bands": list(AGE_BANDS), "genders": list(GENDERS)}
 
     # ---- meshes -------------------------------------------------------------------------------

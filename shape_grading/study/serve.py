@@ -10,6 +10,7 @@ import ipaddress
 import sys
 
 from ..errors import ShapeGradingError
+from .designs import DEFAULT, DESIGNS
 
 
 def add_arguments(parser) -> None:
@@ -24,6 +25,9 @@ def add_arguments(parser) -> None:
                          help="comma-separated objects to grade (default: every object)")
     serve_p.add_argument("--render", default="diffuse", choices=("diffuse", "mid", "specular"),
                          help="render style of this study (default diffuse)")
+    serve_p.add_argument("--design", default=DEFAULT, choices=DESIGNS,
+                         help="how sessions pick their pairs: swiss (the paper's tournament, "
+                         "default), asap (active sampling) or random (docs/pairwise.md)")
 
 
 # Host header names a loopback-bound study answers to (Starlette compares them without the port;
@@ -39,14 +43,15 @@ def _is_loopback(host: str) -> bool:
 
 
 def serve(dataset, db, host="127.0.0.1", port=8000, objects=None, render="diffuse",
-          admin_token=None) -> None:
+          admin_token=None, design=DEFAULT) -> None:
     """Build the app, print its URL and admin token, and run uvicorn until interrupted."""
     import uvicorn
 
     from .app import create_app
 
     app = create_app(dataset, db, objects=objects, render=render, admin_token=admin_token,
-                     allowed_hosts=LOOPBACK_NAMES if _is_loopback(host) else None)
+                     allowed_hosts=LOOPBACK_NAMES if _is_loopback(host) else None,
+                     design=design)
     shown = f"[{host}]" if ":" in host else host
     print(f"Shape Grading study: http://{shown}:{port}/", flush=True)
     print(f"admin token (Authorization: Bearer ...): {app.state.admin_token}", flush=True)
@@ -62,5 +67,5 @@ def main(args) -> int:
     objects = [o.strip() for o in args.objects.split(",") if o.strip()] if args.objects else None
     if args.objects is not None and not objects:
         raise ShapeGradingError("--objects: no object names given")
-    serve(args.dataset, args.db, args.host, args.port, objects, args.render)
+    serve(args.dataset, args.db, args.host, args.port, objects, args.render, design=args.design)
     return 0
