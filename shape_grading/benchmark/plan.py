@@ -2,8 +2,8 @@
 
 For each number of subjects N in ``SUBJECTS`` the planner simulates ``reps`` whole studies of
 the dataset (every subject grades every object once, with the chosen design, observers as
-``simulate``: latent quality = -level, z-scored per object, plus N(0, noise^2) per mesh and
-comparison) and reports, over those replicate studies:
+``simulate``: latent quality from ``oracle``, -level by default, z-scored per object, plus
+N(0, noise^2) per mesh and comparison) and reports, over those replicate studies:
 
 - **split-half reliability**: subjects split into two halves of N/2, per object the Pearson
   correlation over meshes between the halves' scores, averaged over objects, then stepped up to
@@ -240,14 +240,14 @@ def figure(plan: Plan, path: Path, title: str) -> None:
     tmp.replace(path)
 
 
-def _dataset_inputs(dataset, metric: str, measure=None):
-    """Per object: latent quality (levels oracle) and the metric's goodness, in mesh order."""
+def _dataset_inputs(dataset, metric: str, measure=None, oracle: str = "levels"):
+    """Per object: latent quality (``simulate``'s oracle) and the metric's goodness, in mesh order."""
     from ..dataset.reader import Dataset
-    from ..outputs import MEASURE_TABLE, metric_directions, pipeline_path, read_measure_table
-    from ..study.simulate import latent_quality
+    from ..outputs import MEASURE_TABLE, pipeline_path, read_measure_table
+    from ..study.simulate import _lower_is_better, latent_quality
 
     ds = Dataset(dataset)
-    quality = latent_quality(ds, "levels")
+    quality = latent_quality(ds, oracle, measure)
     names = {o: sorted(quality[o]) for o in ds.objects}
     qualities = [np.array([quality[o][m] for m in names[o]]) for o in ds.objects]
     if metric == "levels":
@@ -257,7 +257,7 @@ def _dataset_inputs(dataset, metric: str, measure=None):
     table = table[table["metric"] == metric]
     if table.empty:
         raise ShapeGradingError(f"{measure}: no values of metric {metric!r}")
-    sign = -1.0 if metric_directions([metric])[metric] else 1.0
+    sign = -1.0 if _lower_is_better(metric, measure) else 1.0
     values = {f"{r.object}_{r.kind}_{int(r.level)}": r.value for r in table.itertuples(index=False)}
     goodness = []
     for o in ds.objects:
@@ -279,6 +279,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--metric", default="levels",
                         help="metric whose per-object SROCC is planned for, from the --measure "
                         "table; 'levels' (default) = the distortion level itself")
+    parser.add_argument("--oracle", default="levels",
+                        help="latent quality of the simulated observers, as 'simulate --oracle': "
+                        "'levels' (default) or a metric of the --measure table")
     parser.add_argument("--measure", help="metrics table (default: the dataset's measure/metrics.csv)")
     parser.add_argument("--score", choices=("miu", "jod"), default="miu",
                         help="score the SROCC is taken against (default miu, as the report)")
@@ -297,7 +300,7 @@ def main(args) -> int:
         raise ShapeGradingError(f"--target-halfwidth must be positive, got {args.target_halfwidth}")
     if args.reps < 10:
         raise ShapeGradingError(f"--reps must be at least 10, got {args.reps}")
-    qualities, goodness = _dataset_inputs(args.dataset, args.metric, args.measure)
+    qualities, goodness = _dataset_inputs(args.dataset, args.metric, args.measure, args.oracle)
     if args.pilot:
         noise, agreement = estimate_noise(pilot_points(args.pilot), qualities, args.design,
                                           args.score, args.seed)

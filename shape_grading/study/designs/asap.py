@@ -41,8 +41,7 @@ def posterior(counts: np.ndarray, start=None, iterations: int = 50) -> tuple[np.
     def value(s):
         return -np.sum(w * special.log_ndtr(s[rows] - s[cols])) + s @ s / (2 * PRIOR_VAR)
 
-    f = value(s)
-    for _ in range(iterations):
+    def gradient_hessian(s):
         d = s[rows] - s[cols]
         lam = np.exp(_log_pdf(d) - special.log_ndtr(d))            # -d log Phi(d) / dd = -lam
         g = -w * lam
@@ -53,6 +52,11 @@ def posterior(counts: np.ndarray, start=None, iterations: int = 50) -> tuple[np.
         np.add.at(H, (cols, cols), h)
         np.add.at(H, (rows, cols), -h)
         np.add.at(H, (cols, rows), -h)
+        return grad, H
+
+    f = value(s)
+    for _ in range(iterations):
+        grad, H = gradient_hessian(s)
         step = np.linalg.solve(H, grad)
         t = 1.0
         while value(s - t * step) > f + 1e-12 and t > 1e-8:
@@ -63,15 +67,7 @@ def posterior(counts: np.ndarray, start=None, iterations: int = 50) -> tuple[np.
         f = f_new
         if done:
             break
-    d = s[rows] - s[cols]
-    lam = np.exp(_log_pdf(d) - special.log_ndtr(d))
-    h = w * lam * (lam + d)
-    H = np.eye(n) / PRIOR_VAR
-    np.add.at(H, (rows, rows), h)
-    np.add.at(H, (cols, cols), h)
-    np.add.at(H, (rows, cols), -h)
-    np.add.at(H, (cols, rows), -h)
-    return s, np.linalg.inv(H)
+    return s, np.linalg.inv(gradient_hessian(s)[1])
 
 
 def _kl_after(mu, v, sign):
