@@ -15,9 +15,17 @@ from shape_grading.study.jod import JODWarning, jod_scale
 FIXTURE = json.loads((Path(__file__).parent / "fixtures" / "pwcmp" / "pw_scale.json").read_text())
 CASES = FIXTURE["cases"]
 OPTIONS = [("gaussian", "mean0"), ("gaussian", "fix0"), ("none", "mean0"), ("none", "fix0")]
-# with prior "none" these have no finite maximum likelihood: pwcmp returns where fminunc stops
-DIVERGENT = {name for name, case in CASES.items()
-             if not jod._strongly_connected(jod._joined(np.array(case["counts"], float))[0])}
+
+
+def _divergent() -> set:
+    """Cases with no finite maximum likelihood under prior "none" (pwcmp: where fminunc stops)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", JODWarning)
+        return {name for name, case in CASES.items()
+                if not jod._strongly_connected(jod._joined(np.array(case["counts"], float))[0])}
+
+
+DIVERGENT = _divergent()
 
 
 def scale(counts, prior, regularization):
