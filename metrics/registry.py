@@ -41,6 +41,7 @@ class Metric:
     options: tuple[str, ...]
     spectrum: tuple[str, str] | None = None   # SAUCD: the (operator, convention) of its spectra
     opt_in: bool = False   # slow: measured only when asked for by name (or "all"), not by default
+    revision: int = 0      # raised when the definition's values change; recorded for resume
 
     def __call__(self, test_mesh, reference_mesh, **options) -> float:
         unknown = sorted(set(options) - set(self.options))
@@ -188,7 +189,8 @@ METRICS: dict[str, Metric] = {m.name: m for m in [
            "covariance over spherical neighbourhoods at 3 scales (radii 0.01-0.02 × largest bbox "
            "side), test vertices matched by projection with MEPP2's curvature interpolation, "
            "Minkowski mean of order 3; mean of both directions",
-           _msdm2, ("direction", "scales", "interpolation")),
+           _msdm2, ("direction", "scales", "interpolation"),
+           revision=1),       # 1: MEPP2's interpolation by default (was barycentric)
     Metric("fmpd", True, "difference of the two surfaces' perceived roughness",
            "[0, 1]",
            "FMPD (Wang, Torkhani & Montanvert 2012): 8·|difference of the global roughness|, the "

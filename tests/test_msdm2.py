@@ -281,6 +281,16 @@ def test_map_differs_from_mepp2_only_by_the_face_chosen_at_ties(monkeypatch):
 
 # --- pipeline -------------------------------------------------------------------------------
 
+def test_measure_records_the_definition_revision():
+    # a measure table from before MEPP2's interpolation became the default (settings {}) is not
+    # resumed for msdm2: its cells are computed again
+    from shape_grading.benchmark.measure import metric_options
+
+    options, settings = metric_options(["msdm2", "chamfer"], 1000, 0, None, None)
+    assert settings["msdm2"] == {"revision": 1} and options["msdm2"] == {}
+    assert settings["chamfer"] == options["chamfer"] == {"samples": 1000, "seed": 0}
+
+
 def test_through_shape_grading_compare(capsys):
     import json
 

@@ -259,6 +259,9 @@ def metric_options(names, samples, seed, saucd_weights, ssfid_weights) -> tuple[
     settings = {n: {} for n in names}
     for name in names:    # the sampled metrics take samples and seed
         options[name] = settings[name] = metrics.get(name).accepted(sampling)
+        revision = metrics.get(name).revision
+        if revision:          # values of an earlier definition are not resumed
+            settings[name] = {**settings[name], "revision": revision}
     if "ssfid" in names:
         if ssfid_weights is not None and not Path(ssfid_weights).is_file():
             raise ShapeGradingError(f"{ssfid_weights}: SSFID weights file not found "
