@@ -20,7 +20,8 @@ BUNNY = FIXTURES / "msdm2-bunny"
 # MEPP2's one-way value of each pair (tests/fixtures/mepp2/README.md); 1 % unless listed here:
 # where most test vertices project onto edges or vertices of the reference, MEPP2's choice among
 # the equally close faces (its AABB tree's) and ours (the lowest numbered) differ on most of
-# them, and the pooled value with them (docs/metrics.md, MSDM2)
+# them, and the pooled value with them (docs/metrics.md, MSDM2); outlyingReconNoise level 1, with
+# fewer outliers, is held to 1 %
 TOLERANCE = {"bunny_outlyingReconNoise_4": 0.04}
 MEPP2_GLOBAL = {"cow": 0.51294271678159875, "bone_whiteNoise_2": 0.32188819886917081}
 
