@@ -7,9 +7,11 @@ OUT     ?= out
 
 .PHONY: demo test setup browser bench fuzz clean
 
+# pip >= 22.3 (editable pyproject installs; `pip --python`, used by tests/installed_wheel.py):
+# upgraded only when the venv's own is older, not reinstalled on every fresh venv.
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet 'pip>=22.3'
 	$(BIN)/pip install --quiet -e '.[dask,study,ssfid,test]'
 	touch $(STAMP)
 
@@ -26,9 +28,11 @@ browser:
 demo: $(STAMP)
 	$(BIN)/shape-grading run --profile default --out $(OUT)/default
 
-# Two pytest workers on two cores: one BLAS thread each, or they oversubscribe the machine.
+# Two pytest workers on two cores: one BLAS thread each, or they oversubscribe the machine;
+# loadgroup keeps the tests of the one installed-wheel run on one worker (tests/conftest.py).
 test: $(STAMP) browser
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 -q
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 -q \
+	  --dist loadgroup
 
 # Every benchmark (benchmarks/bench_*.py) in turn, then one summary (also in $(OUT)/bench/summary.md).
 bench: $(STAMP)

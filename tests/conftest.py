@@ -1,7 +1,11 @@
-"""Shared fixtures: the quick dataset (built once per session / xdist worker) and small meshes."""
+"""Shared fixtures: the quick dataset and the installed wheel's quick run (each made once per
+session, shared by the xdist workers), small meshes; and the order the tests start in."""
 from __future__ import annotations
 
+import fcntl
+import os
 from pathlib import Path
+from typing import Callable
 
 import pytest
 import trimesh
@@ -10,10 +14,60 @@ from shape_grading.dataset.build import build_dataset, prepare_reference
 from shape_grading.dataset.manifest import resolve
 
 
+# Slowest first, so that no long test starts near the end while the other worker idles: the
+# tests of the session's installed run (one xdist group: one worker, no waiting on the other's
+# lock; make test passes --dist loadgroup), then these (node-id endings, slowest first).
+SLOW_FIRST = ["test_measure.py::test_measure_all_metrics_on_quick_dataset_local_and_dask",
+              "test_quality.py::test_accept_lets_the_failed_gates_through_with_warnings",
+              "test_study_browser.py::test_whole_session_by_clicking",
+              "test_run.py::test_run_prefers_a_judgment_database_then_the_datasets_human_scores",
+              "test_import_scores.py::test_generic_replica_runs_through_run_dataset",
+              "test_study_load.py::test_sigkill_mid_study_loses_no_acknowledged_judgment"]
+
+
+def pytest_collection_modifyitems(items):
+    installed = [item for item in items
+                 if "installed_quick_run" in getattr(item, "fixturenames", ())]
+    for item in installed:
+        item.add_marker(pytest.mark.xdist_group("installed_quick_run"))
+    rank = {suffix: i for i, suffix in enumerate(SLOW_FIRST)}
+    slow = sorted((item for item in items if item.nodeid.endswith(tuple(SLOW_FIRST))),
+                  key=lambda item: next(r for s, r in rank.items() if item.nodeid.endswith(s)))
+    items[:] = installed + slow + [item for item in items if item not in installed + slow]
+
+
+def shared_once(tmp_path_factory, name: str, make: Callable[[Path], object]) -> Path:
+    """Folder ``name`` made once per test session by ``make(folder)`` and shared by every xdist
+    worker: the first worker to ask makes it under an exclusive file lock, the others wait for it
+    and reuse it. ``make`` must leave the folder complete or raise (a later worker then retries)."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # the session's folder, shared by the workers' own basetemps
+    folder, done = base / name, base / f"{name}.done"
+    with open(base / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            make(folder)
+            done.touch()
+    return folder
+
+
 @pytest.fixture(scope="session")
 def quick_dataset(tmp_path_factory) -> Path:
-    """Folder of ``shape-grading build --profile quick`` (2 objects × 28 meshes, ~800 faces)."""
-    return build_dataset(tmp_path_factory.mktemp("quick_dataset"), profile="quick", progress=False)
+    """Folder of ``shape-grading build --profile quick`` (2 objects × 28 meshes, ~800 faces),
+    built once per session; tests read it (and may add to its spectrum cache), never change it."""
+    return shared_once(tmp_path_factory, "quick_dataset",
+                       lambda folder: build_dataset(folder, profile="quick", progress=False))
+
+
+@pytest.fixture(scope="session")
+def installed_quick_run(tmp_path_factory):
+    """The wheel installed into a fresh environment and its ``run --profile quick`` from another
+    folder, made once per session (installed_wheel.py); tests read it, never change it."""
+    import installed_wheel
+
+    return installed_wheel.Installed(
+        shared_once(tmp_path_factory, "installed_quick_run", installed_wheel.make))
 
 
 @pytest.fixture(scope="session")

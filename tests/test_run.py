@@ -1,4 +1,5 @@
-"""End to end: ``shape-grading run --profile quick`` on the quick dataset (slow)."""
+"""End to end: ``shape-grading run --profile quick`` (slow). The run checked here is the session's
+one run of the installed wheel (installed_wheel.py), the same command a user types."""
 import json
 
 import numpy as np
@@ -16,12 +17,11 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def quick_run(quick_dataset, tmp_path_factory):
-    out = tmp_path_factory.mktemp("quick_run")
-    messages = []
-    index = run("quick", dataset=quick_dataset, out=out, jobs=2, progress=False,
-                say=messages.append)
-    return quick_dataset, out, index, messages
+def quick_run(installed_quick_run):
+    """(dataset folder, run folder, report index, the run's messages) of the session's run."""
+    out, log = installed_quick_run.out, installed_quick_run.log
+    assert log["returncode"] == 0, log["stderr"]
+    return out / "dataset", out, out / "report" / "index.html", log["stderr"].splitlines()
 
 
 def test_report_has_every_metric_row_and_every_object_column(quick_run):
