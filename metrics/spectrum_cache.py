@@ -6,11 +6,13 @@ sha256 of a version tag, the operator, the convention (``saucd`` or ``authors``)
 the face bytes (int64, C order). Entries are written atomically (temporary file + rename), so a
 reader never sees half a file, with the mode a plain ``open()`` gives (0666 & ~umask) so a
 shared cache folder stays readable; an unreadable or inconsistent entry is recomputed and replaced.
+A folder that cannot be written (a full disk) is skipped with one logged warning.
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import secrets
 from collections import OrderedDict
@@ -25,6 +27,8 @@ CACHE_ENV = "SHAPE_GRADING_CACHE"
 # Bump when the spectrum definition or engine changes in a way that alters stored values.
 CACHE_VERSION = "saucd-spectrum-v5"   # v5: eigenspaces relative to their size, conventions
 _MEMORY_ENTRIES = 256
+_UNWRITABLE: set = set()   # cache folders already reported as unwritable
+log = logging.getLogger(__name__)
 
 
 def spectrum_key(vertices: np.ndarray, faces: np.ndarray, operator: str,
@@ -100,9 +104,13 @@ class SpectrumCache:
     def _store(self, key: str, value: Spectrum) -> None:
         """Write the entry atomically: a temporary file in the same folder, then rename."""
         path = self.path_for(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
         temporary = path.parent / f".{key}.{secrets.token_hex(8)}.tmp"
-        handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
+        except OSError as exc:  # a cache that cannot be written (full disk): compute without it
+            _warn_unwritable(path.parent, exc)
+            return
         try:
             with os.fdopen(handle, "wb") as stream:
                 c = value.conditioning
@@ -111,9 +119,20 @@ class SpectrumCache:
                 stream.flush()
                 os.fsync(stream.fileno())
             os.replace(temporary, path)
+        except OSError as exc:
+            temporary.unlink(missing_ok=True)
+            _warn_unwritable(path.parent, exc)
         except BaseException:
             temporary.unlink(missing_ok=True)
             raise
+
+
+def _warn_unwritable(folder: Path, exc: OSError) -> None:
+    """Log once per folder that the cache cannot be written there (the values are still exact)."""
+    if folder not in _UNWRITABLE:
+        _UNWRITABLE.add(folder)
+        log.warning("spectrum cache %s not written (%s); spectra are computed without it",
+                    folder, exc.strerror or exc)
 
 
 def _validate(eigenvalues: np.ndarray, amplitudes: np.ndarray, n_vertices: int,

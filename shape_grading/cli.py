@@ -7,11 +7,13 @@ Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
 from . import __version__
 from .errors import ShapeGradingError
+from .fileio import RESUME_HINT
 from .versions import NUMERICAL, versions
 
 # command -> (module, one-line help)
@@ -74,10 +76,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(module.main(args) or 0)
     except Exception as exc:
-        if not _user_error(exc):
+        if _disk_full(exc):   # a write outside fileio's atomic writes (which name their file)
+            where = getattr(exc, "filename", None) or "an output file"
+            exc = f"cannot write {where}: {exc.strerror}; {RESUME_HINT}"
+        elif not _user_error(exc):
             raise
         print(f"shape-grading {name}: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _disk_full(exc: Exception) -> bool:
+    """An OSError of a full disk or an exceeded quota that is not already a ShapeGradingError."""
+    return (isinstance(exc, OSError) and not isinstance(exc, ShapeGradingError)
+            and exc.errno in (errno.ENOSPC, errno.EDQUOT))
 
 
 if __name__ == "__main__":

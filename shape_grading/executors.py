@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import sys
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Iterator
 
@@ -80,6 +81,22 @@ def local_executor(jobs: int | None = None) -> Iterator[Executor]:
     with _worker_environment(threads):
         pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_limit_threads, initargs=(threads,))
+        try:
+            yield pool
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def fresh_processes(jobs: int = 1) -> Iterator[Executor]:
+    """A ``spawn`` pool of ``jobs`` workers with one BLAS/OpenMP thread each, where every task
+    runs in a new worker process (Python 3.11+; before, workers are reused): a task's result can
+    depend neither on the caller's thread settings or load nor on what ran before it."""
+    extra = {"max_tasks_per_child": 1} if sys.version_info >= (3, 11) else {}
+    with _worker_environment(1):
+        pool = ProcessPoolExecutor(max_workers=max(1, jobs),
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_limit_threads, initargs=(1,), **extra)
         try:
             yield pool
         finally:

@@ -25,6 +25,7 @@ from .benchmark.train import DEFAULT_EPSILON, HELDOUT_FILE, train_weights
 from .dataset.build import add_selection_arguments, build_dataset, selection
 from .dataset.reader import Dataset
 from .errors import ShapeGradingError
+from .executors import default_jobs
 from .fileio import sha256_file, write_json
 from .outputs import MEASURE_TABLE, SIMULATION_FILE, STATE_FILE
 from .study.scores import scores
@@ -151,7 +152,7 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
 
     if dataset is None:
         say(f"build: profile {profile} -> {out / 'dataset'}")
-        ds_dir = Path(build_dataset(out / "dataset", profile=profile, jobs=jobs or 1,
+        ds_dir = Path(build_dataset(out / "dataset", profile=profile, jobs=jobs or default_jobs(),
                                     progress=progress, objects=objects,
                                     extra_meshes=extra_meshes))
     else:

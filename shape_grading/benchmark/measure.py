@@ -375,6 +375,8 @@ def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local
             tasks.append(MeshTask(rec, dataset.reference_path(rec.object), todo,
                                   {n: options[n] for n in todo}, knots, cache_dir))
 
+    tasks = reuse_order(dataset.info, tasks)
+
     def write(complete: bool) -> None:
         table = typed_table(list(cells.values()), COLUMNS, ["object", "kind", "level", "metric"])
         knot_table = typed_table([{"object": o, "kind": k, "level": lv, "k": i, "value": b}
@@ -402,6 +404,28 @@ def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local
 
     run_resumable(tasks, record, write, executor, jobs, scheduler, "measure", "mesh", progress)
     return csv
+
+
+def reuse_order(info: dict, tasks: list) -> list:
+    """The tasks grouped by object, each object's meshes that may share its reference's
+    connectivity first (the reference's vertex and face counts), then larger ones (the reference
+    with additions, such as floating spheres), then the rest: so a worker still holds the
+    reference's kept reductions (:mod:`metrics.spectrum`) when those meshes arrive. Order only
+    changes the speed, never a value."""
+    sizes = {m.get("name"): (m.get("vertices"), m.get("faces")) for m in info.get("meshes", [])}
+    objects = list(info.get("objects", {}))
+
+    def key(task):
+        rec = task.record
+        ref = info.get("objects", {}).get(rec.object, {})
+        size, ref_size = sizes.get(rec.name, (None, None)), (ref.get("vertices"), ref.get("faces"))
+        if None in size or None in ref_size:
+            group = 2
+        else:
+            group = 0 if size == ref_size else 1 if size[0] > ref_size[0] else 2
+        return (objects.index(rec.object) if rec.object in objects else len(objects), group)
+
+    return sorted(tasks, key=key)
 
 
 def run_record(names, settings, cache_dir, executor, scheduler, jobs, table, noun: str,

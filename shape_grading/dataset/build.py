@@ -10,6 +10,10 @@ on which other meshes are built, in which order, or by how many processes.
 Quality (:mod:`shape_grading.dataset.quality`): every reference is prepared (optionally remeshed,
 :mod:`shape_grading.dataset.remesh`) and checked by the quality gates before anything is written, so a
 refused build leaves no folder; every mesh's quality record goes into ``dataset.json``.
+A remeshed reference is prepared in a new process of its own with one BLAS/OpenMP thread
+(:func:`shape_grading.executors.fresh_processes`), whatever ``jobs``, the caller's thread
+settings or what the calling process did before: pymeshlab's remesher then always starts from
+the same state (docs/dataset-quality.md, "Same dataset every time").
 
 Resuming: each output carries a recipe key (sha256 of its inputs: parameters, reference hash,
 seed, software versions). Finished outputs are journaled in ``OUT/.build-journal.json`` as they
@@ -19,6 +23,7 @@ complete; a rerun skips every output whose key and file hash still match and red
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import sys
@@ -36,6 +41,7 @@ from distortions.resample import decimate
 
 from .reader import FORMAT, mesh_name
 from ..errors import ShapeGradingError
+from ..executors import fresh_processes
 from ..fileio import sha256_file, write_json
 from .manifest import ManifestError, ObjectSpec, Recipe, resolve
 from ..meshio import load_mesh, save_ply, validate
@@ -92,6 +98,26 @@ def _prepare(spec: ObjectSpec) -> dict:
     mesh, record = prepare_reference(spec)
     return {"arrays": (mesh.vertices, mesh.faces), "vertices": len(mesh.vertices),
             "faces": len(mesh.faces), **record, "quality": mesh_quality(mesh)}
+
+
+def reference_executor(specs: list[ObjectSpec], jobs: int, pool=None):
+    """Where references are prepared: a remeshed one in a new process of its own with one thread
+    (module docstring), others in ``pool`` (None: in this process)."""
+    if any(spec.remesh for spec in specs):
+        return fresh_processes(min(jobs, len(specs)))
+    return contextlib.nullcontext(pool)
+
+
+def prepare_references(profile: str = "default", objects: Iterable[str] | None = None,
+                       jobs: int = 1, manifest: str | Path | None = None) -> dict[str, dict]:
+    """The references of a profile as ``build`` prepares them, without writing anything: object
+    name → {"arrays": (vertices, faces), "vertices", "faces", "decimated", "remesh", "quality"}."""
+    specs = resolve(manifest, profile, objects).objects
+    with reference_executor(specs, jobs) as pool:
+        if pool is None:
+            return {spec.name: _prepare(spec) for spec in specs}
+        futures = {spec.name: pool.submit(_prepare, spec) for spec in specs}
+        return {name: future.result() for name, future in futures.items()}
 
 
 def _check_gates(recipe: Recipe, refs: dict[str, dict]) -> list[str]:
@@ -213,22 +239,25 @@ def build_dataset(
         done[record["path"]] = record
         write_json(out / JOURNAL, {**journal_base, "meshes": sorted(done.values(), key=lambda r: r["path"])})
 
-    def run(stage: str, todo: dict[str, tuple[dict, tuple]], on_done) -> None:
+    def run(stage: str, todo: dict[str, tuple[dict, tuple]], on_done, pool) -> None:
         calls = [(rel, fn_args[0], fn_args[1:]) for rel, (_, fn_args) in todo.items()]
         _run(pool, calls, lambda rel, res: on_done({**todo[rel][0], **res}), stage, progress)
 
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) if jobs > 1 else None
     try:
         prepared: dict[str, dict] = {}
-        run("references", _reference_work(out, recipe, software, previous, done),
-            lambda rec: prepared.__setitem__(rec["path"], rec))
+        references = _reference_work(out, recipe, software, previous, done)
+        specs = [spec for record, (_, spec) in references.values()]
+        with reference_executor(specs, jobs, pool) as reference_pool:
+            run("references", references, lambda rec: prepared.__setitem__(rec["path"], rec),
+                reference_pool)
         gate_warnings = _check_gates(recipe, {r["object"]: r for r in [*done.values(), *prepared.values()]})
         out.mkdir(parents=True, exist_ok=True)  # only now: a refused build leaves no folder
         for rel, record in prepared.items():
             vertices, faces = record.pop("arrays")
             save_ply(trimesh.Trimesh(vertices, faces, process=False), out / rel)
             finish({**record, "sha256": sha256_file(out / rel)})
-        run("distorted", _distorted_work(out, recipe, software, previous, done), finish)
+        run("distorted", _distorted_work(out, recipe, software, previous, done), finish, pool)
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)

@@ -85,8 +85,22 @@ objects:
   # wraps an open surface in a box-sized blob, so its poissonReconNoise levels are meaningless.
 
 profiles:
-  default:
+  default:                      # `make demo`: the four objects at ~2000 vertices (a spectrum costs
+                                # (2/3)^3 = 0.3x one at 3000; docs/performance.md)
     objects: [airplane, bunny, cow, bone]
+    overrides:
+      objects:
+        airplane: {remesh: {vertices: 2000}}
+        bunny: {remesh: {vertices: 2000}}
+        cow: {remesh: {vertices: 2000}}
+        bone: {remesh: {vertices: 2000}}
+      kinds:
+        lowerResolution:        # Table 1 targets scaled by 2/3 with the references (~4000 faces)
+          levels:
+            1: {faces: 3300}
+            2: {faces: 1300}
+            3: {faces: 670}
+            4: {faces: 330}
   paper:                        # the authors' scale (~9000 vertices per mesh); not run by tests
     objects: [airplane, bunny, cow, bone]
     overrides:

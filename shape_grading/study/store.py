@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import errno
 import json
 import math
 import os
@@ -40,6 +41,7 @@ from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
 from ..errors import ShapeGradingError
+from ..fileio import output_error
 from .tournament import SwissTournament, TournamentError
 
 SCHEMA_VERSION = 2
@@ -111,6 +113,15 @@ class StoreError(ShapeGradingError):
     """The database file is unusable or a request names something that is not in it."""
 
 
+def _disk_full(exc: sqlite3.DatabaseError) -> bool:
+    """SQLite's "database or disk is full" (SQLITE_FULL)."""
+    return getattr(exc, "sqlite_errorcode", None) == 13 or "disk is full" in str(exc)
+
+
+def _full_error(exc: sqlite3.DatabaseError) -> OSError:
+    return OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)} (SQLite: {exc})")
+
+
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
 
@@ -143,6 +154,8 @@ class JudgmentStore:
                 con.execute(f"PRAGMA synchronous = {self._synchronous}")
                 con.execute("PRAGMA foreign_keys = ON")
             except sqlite3.DatabaseError as exc:
+                if _disk_full(exc):
+                    raise output_error(self.path, _full_error(exc)) from None
                 raise StoreError(f"{self.path}: not a usable SQLite database ({exc})") from None
             self._local.con, self._local.pid = con, os.getpid()
         return con
@@ -154,10 +167,13 @@ class JudgmentStore:
         con.execute("BEGIN IMMEDIATE")
         try:
             yield con
-        except BaseException:
-            con.execute("ROLLBACK")
+            con.execute("COMMIT")
+        except BaseException as exc:
+            if con.in_transaction:
+                con.execute("ROLLBACK")
+            if isinstance(exc, sqlite3.DatabaseError) and _disk_full(exc):
+                raise output_error(self.path, _full_error(exc)) from None
             raise
-        con.execute("COMMIT")
 
     def close(self) -> None:
         """Close this thread's connection (a later call reopens one)."""
