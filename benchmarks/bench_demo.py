@@ -132,7 +132,7 @@ def main(argv=None) -> int:
         print(f"measure worker-seconds: {sum(seconds.values()):.0f} in all; "
               + ", ".join(f"{k} {v:.0f}" for k, v in top))
     if not args.objects and args.profile == "default":
-        met = whole <= GOAL_SECONDS and whole / unit <= GOAL_UNITS
+        met = status == 0 and whole <= GOAL_SECONDS and whole / unit <= GOAL_UNITS
         print(f"goal (<= {GOAL_SECONDS:.0f} s and <= {GOAL_UNITS:.0f} units on an idle 2-core "
               f"machine): {'met' if met else 'not met'}")
     return status
