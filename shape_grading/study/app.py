@@ -39,6 +39,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from ..dataset.reader import Dataset
 from ..errors import ShapeGradingError
+from ..fileio import OutputError
 from ..meshio import load_mesh
 from .store import RENDERS, JudgmentStore
 from .tournament import TournamentError
@@ -427,6 +428,8 @@ def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token
             data = export.zip_bytes(study.store, study.dataset.root)
         except export.NothingToExport as exc:
             raise HTTPException(409, str(exc)) from None
+        except OutputError as exc:      # a full disk under the temporary folder: one line
+            raise HTTPException(507, str(exc)) from None
         return Response(data, media_type="application/zip", headers={
             "Content-Disposition": 'attachment; filename="shape-grading-study.zip"'})
 
