@@ -313,27 +313,37 @@ def _tridiagonalize(dense: np.ndarray):
 REUSE_ENTRIES = 8     # tridiagonal reductions kept per process for eigen_projections(reuse=True):
                       # a reference's four operators and those of the spheres floating beside it
 REUSE_BYTES = 1.5e9   # ... and their memory in all: two 9,000-vertex reductions, no 20,000 one
-_REDUCTIONS: OrderedDict = OrderedDict()
+_REDUCTIONS: OrderedDict = OrderedDict()   # key -> (reduction, reused since kept)
 _REDUCTIONS_LOCK = threading.Lock()
 
 
 def _kept_reduction(key: bytes | None):
-    """The kept reduction for ``key`` (now the most recently used), or None."""
+    """The kept reduction for ``key`` (now the most recently used, and marked as reused), or
+    None."""
     with _REDUCTIONS_LOCK:
         found = _REDUCTIONS.get(key) if key is not None else None
-        if found is not None:
-            _REDUCTIONS.move_to_end(key)
-        return found
+        if found is None:
+            return None
+        _REDUCTIONS[key] = (found[0], True)
+        _REDUCTIONS.move_to_end(key)
+        return found[0]
 
 
 def _keep_reduction(key: bytes, reduction) -> None:
-    """Keep a reduction, dropping the least recently used beyond REUSE_ENTRIES or REUSE_BYTES
-    (a reduction larger than REUSE_BYTES is not kept)."""
+    """Keep a reduction within REUSE_ENTRIES and REUSE_BYTES (one larger than REUSE_BYTES is not
+    kept). Dropped first: the least recently used of the others never reused since kept (a
+    cotan operator is mostly used once), then the least recently used of all (so a reference's
+    topology, reused by every mesh of its connectivity, stays until another object's comes)."""
     with _REDUCTIONS_LOCK:
-        _REDUCTIONS[key] = reduction
+        _REDUCTIONS[key] = (reduction, False)
         while _REDUCTIONS and (len(_REDUCTIONS) > REUSE_ENTRIES
-                               or sum(_nbytes(r) for r in _REDUCTIONS.values()) > REUSE_BYTES):
-            _REDUCTIONS.popitem(last=False)
+                               or sum(_nbytes(r) for r, _ in _REDUCTIONS.values()) > REUSE_BYTES):
+            unused = next((k for k, (_, reused) in _REDUCTIONS.items()
+                           if not reused and k != key), None)
+            if unused is None:
+                _REDUCTIONS.popitem(last=False)
+            else:
+                del _REDUCTIONS[unused]
 
 
 def _nbytes(reduction) -> int:
