@@ -44,7 +44,10 @@ def test_default_profile_and_quick_overrides():
     default = resolve(profile="default")
     assert [o.name for o in default.objects] == ["airplane", "bunny", "cow", "bone"]
     assert all(o.path.is_file() for o in default.objects)
-    assert default.overrides == {"objects": {}, "kinds": {}}
+    assert [o.remesh["vertices"] for o in default.objects] == [2000] * 4
+    assert [default.params["lowerResolution"][lv]["faces"] for lv in (1, 2, 3, 4)] == [3300, 1300, 670, 330]
+    paper = resolve(profile="paper")
+    assert [paper.params["lowerResolution"][lv]["faces"] for lv in (1, 2, 3, 4)] == [5000, 2000, 1000, 500]
     quick = resolve(profile="quick")
     assert [(o.name, o.faces) for o in quick.objects] == [("airplane", 800), ("bone", 800)]
     assert [quick.params["lowerResolution"][lv]["faces"] for lv in (1, 2, 3, 4)] == [700, 280, 140, 70]
