@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # the references as `shape-grading build` prepares them: sha256 of each one's arrays, failed gates
@@ -32,6 +34,7 @@ def _start(threads: int) -> subprocess.Popen:
                             stdout=subprocess.PIPE, text=True)
 
 
+@pytest.mark.slow
 def test_default_references_do_not_depend_on_threads_or_load():
     burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
