@@ -15,11 +15,9 @@ engine avoids forming them (all steps are LAPACK, every eigenpair is exact to ro
 ``dormtr`` and ``dbdsqr`` are not wrapped by ``scipy.linalg.lapack``; they are called through
 the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
 Peak memory: one dense N×N float64 array plus O(N) (the dstemr fallback forms an N×N matrix of
-tridiagonal eigenvectors, but only after the dense array is released); each process keeps up to
-REUSE_ENTRIES reductions (N×N each), at most REUSE_BYTES in all, for later blocks with the same
-matrix: the topology operator of meshes that share a connectivity, and the cotan operator of a
-component that reappears unchanged (the reference surface inside a mesh with floating outlier
-spheres, congruent spheres).
+tridiagonal eigenvectors, but only after the dense array is released); topology operators keep
+up to REUSE_ENTRIES reductions (N×N each), at most REUSE_BYTES in all, for meshes that share a
+connectivity.
 """
 
 from __future__ import annotations
@@ -181,14 +179,14 @@ def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = N
         faces, dropped = clean_faces(faces)
         eigenvalues, projections = eigen_projections(
             laplacian((vertices, faces), operator), vertices - vertices.mean(axis=0),
-            reuse=True)
+            reuse=operator == "topology")
         amplitudes = eigenspace_amplitudes(eigenvalues, projections)
     else:
         vertices, loaded = authors.processed(vertices, faces)
         faces, dropped = authors.clean_faces(vertices, loaded)
         dropped += len(mesh_faces) - len(loaded)
         eigenvalues, amplitudes = _indefinite_spectrum(authors.laplacian(vertices, faces, operator),
-                                                       vertices, reuse=True)
+                                                       vertices, reuse=operator == "topology")
     areas = face_areas(vertices, faces)
     area_ratio = float(areas.min() / areas.mean()) if len(areas) and areas.mean() > 0 else 0.0
     return Spectrum(eigenvalues, amplitudes, Conditioning.of(dropped, area_ratio, eigenvalues),
@@ -250,11 +248,10 @@ def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = Fal
     with floating outlier spheres) is solved block by block: the eigenpairs of a block diagonal
     matrix are exactly those of its blocks, and the cost drops from N³ to Σ Nᵢ³.
 
-    ``reuse=True`` keeps the tridiagonal
+    ``reuse=True`` (topology operators, which depend on the faces only) keeps the tridiagonal
     reduction of each block in memory (at most REUSE_ENTRIES and REUSE_BYTES in all, keyed by the
     matrix content): a
-    later block with the same matrix (for the topology operator: the same connectivity, whatever
-    the coordinates; for cotan: the same component, wherever it sits) skips the O(N³) step, with
+    later mesh with the same connectivity but other coordinates skips the O(N³) step, with
     results bitwise equal to a fresh solve (the same LAPACK calls on the same numbers).
     """
     n_blocks, labels = csgraph.connected_components(matrix, directed=False)
@@ -310,40 +307,29 @@ def _tridiagonalize(dense: np.ndarray):
     return reflectors, tau, diagonal, offdiagonal
 
 
-REUSE_ENTRIES = 8     # tridiagonal reductions kept per process for eigen_projections(reuse=True):
-                      # a reference's four operators and those of the spheres floating beside it
+REUSE_ENTRIES = 4     # tridiagonal reductions kept per process for eigen_projections(reuse=True)
 REUSE_BYTES = 1.5e9   # ... and their memory in all: two 9,000-vertex reductions, no 20,000 one
-_REDUCTIONS: OrderedDict = OrderedDict()   # key -> (reduction, reused since kept)
+_REDUCTIONS: OrderedDict = OrderedDict()
 _REDUCTIONS_LOCK = threading.Lock()
 
 
 def _kept_reduction(key: bytes | None):
-    """The kept reduction for ``key`` (now the most recently used, and marked as reused), or
-    None."""
+    """The kept reduction for ``key`` (now the most recently used), or None."""
     with _REDUCTIONS_LOCK:
         found = _REDUCTIONS.get(key) if key is not None else None
-        if found is None:
-            return None
-        _REDUCTIONS[key] = (found[0], True)
-        _REDUCTIONS.move_to_end(key)
-        return found[0]
+        if found is not None:
+            _REDUCTIONS.move_to_end(key)
+        return found
 
 
 def _keep_reduction(key: bytes, reduction) -> None:
-    """Keep a reduction within REUSE_ENTRIES and REUSE_BYTES (one larger than REUSE_BYTES is not
-    kept). Dropped first: the least recently used of the others never reused since kept (a
-    cotan operator is mostly used once), then the least recently used of all (so a reference's
-    topology, reused by every mesh of its connectivity, stays until another object's comes)."""
+    """Keep a reduction, dropping the least recently used beyond REUSE_ENTRIES or REUSE_BYTES
+    (a reduction larger than REUSE_BYTES is not kept)."""
     with _REDUCTIONS_LOCK:
-        _REDUCTIONS[key] = (reduction, False)
+        _REDUCTIONS[key] = reduction
         while _REDUCTIONS and (len(_REDUCTIONS) > REUSE_ENTRIES
-                               or sum(_nbytes(r) for r, _ in _REDUCTIONS.values()) > REUSE_BYTES):
-            unused = next((k for k, (_, reused) in _REDUCTIONS.items()
-                           if not reused and k != key), None)
-            if unused is None:
-                _REDUCTIONS.popitem(last=False)
-            else:
-                del _REDUCTIONS[unused]
+                               or sum(_nbytes(r) for r in _REDUCTIONS.values()) > REUSE_BYTES):
+            _REDUCTIONS.popitem(last=False)
 
 
 def _nbytes(reduction) -> int:

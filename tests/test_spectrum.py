@@ -246,8 +246,7 @@ def test_eigenspace_clusters_are_relative_to_their_own_size():
 @pytest.mark.parametrize("convention", ["saucd", "authors"])
 def test_topology_reduction_is_reused_for_a_shared_connectivity(monkeypatch, convention):
     """Same faces, other coordinates: the second topology spectrum skips the tridiagonal
-    reduction and is bitwise what a fresh solve gives; a cotan matrix (other coordinates, so
-    another matrix) is kept beside it."""
+    reduction and is bitwise what a fresh solve gives; other operators are never kept."""
     engine._REDUCTIONS.clear()
     calls = []
     reduce = engine._tridiagonalize
@@ -266,28 +265,7 @@ def test_topology_reduction_is_reused_for_a_shared_connectivity(monkeypatch, con
     assert np.array_equal(first.eigenvalues, second.eigenvalues)
     assert not np.array_equal(first.amplitudes, second.amplitudes)
     engine.compute_spectrum(moved, "cotan", convention=convention)
-    assert len(engine._REDUCTIONS) == 2 and len(calls) == 3
-
-
-def test_cotan_reduction_is_reused_for_a_component_that_reappears(monkeypatch):
-    """A reference inside a mesh with a floating sphere (outlyingReconNoise): only the sphere's
-    block is reduced again, and the spectrum is bitwise that of a fresh solve."""
-    engine._REDUCTIONS.clear()
-    calls = []
-    reduce = engine._tridiagonalize
-    monkeypatch.setattr(engine, "_tridiagonalize", lambda dense: calls.append(len(dense))
-                        or reduce(dense))
-    mesh = bunny(300)
-    sphere = trimesh.creation.icosphere(1, radius=0.01 * mesh.scale)
-    sphere.apply_translation(mesh.bounds[1] + mesh.scale)
-    both = trimesh.util.concatenate([mesh, sphere])
-    engine.compute_spectrum(mesh, "cotan")
-    kept = engine.compute_spectrum(both, "cotan")
-    assert calls == [len(mesh.vertices), len(sphere.vertices)]
-    engine._REDUCTIONS.clear()
-    fresh = engine.compute_spectrum(both, "cotan")
-    assert np.array_equal(kept.eigenvalues, fresh.eigenvalues)
-    assert np.array_equal(kept.amplitudes, fresh.amplitudes)
+    assert len(engine._REDUCTIONS) == 1
 
 
 def test_kept_reductions_stay_within_their_memory_budget(monkeypatch):
