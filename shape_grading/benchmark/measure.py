@@ -30,7 +30,8 @@ once per run, in one task per reference; metrics that share a spectrum (saucd, s
 saucd_lowpass; saucd_authors, saucd_weighted_authors) compute it once per mesh; the small (λ, F)
 arrays are passed to every task of that object's distorted meshes.
 The spectrum disk cache (``DATASET/cache/spectra``, env ``SHAPE_GRADING_CACHE``) keeps them
-across runs.
+across runs. The meshes of an object go out in the order of :func:`reuse_order`, so that a worker
+still holds its reference's topology reductions when the meshes of that connectivity come.
 """
 from __future__ import annotations
 
