@@ -49,9 +49,11 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from ..dataset.reader import Dataset
 from ..errors import ShapeGradingError
+from ..fileio import OutputError
 from ..meshio import load_mesh
 from .groupcommit import GroupCommit, WriteFailed
 from .store import RENDERS, JudgmentStore
+from . import designs
 from .tournament import SwissTournament, TournamentError
 from . import export, meshbuf
 from . import recruitment as recruit
@@ -234,7 +236,9 @@ class Study:
                  completion_code: str | None = None, completion_url: str | None = None,
                  catch_rate: float = 0.0, catch_kinds=CATCH_KINDS,
                  objects_per_subject: int | None = None, target_sessions: int | None = None,
-                 seed: int | None = None):
+                 seed: int | None = None, design: str = designs.DEFAULT):
+        designs.get(design)  # an unknown design is refused at start-up
+        self.design = design
         self.dataset = Dataset(dataset_dir)
         if render not in RENDERS:
             raise ShapeGradingError(f"render must be one of {', '.join(RENDERS)}, got {render!r}")
@@ -405,14 +409,16 @@ class Study:
             sub.starting = True
         try:
             sid = await self.writer.run(lambda con: JudgmentStore.insert_session(
-                con, subject_id, obj, stimuli, seed, render=self.render, rounds=ROUNDS), epoch)
+                con, subject_id, obj, stimuli, seed, render=self.render, rounds=ROUNDS,
+                design=self.design), epoch)
         finally:
             sub.starting = False
         with self.lock:
             if self._epoch == epoch and self._cache.get(subject_id) is sub:
                 sub.sessions.append({"id": sid, "object": obj, "render": self.render,
                                      "complete": False})
-                sub.tournaments[sid] = SwissTournament(stimuli, rounds=ROUNDS, seed=seed)
+                sub.tournaments[sid] = designs.get(self.design).Session(stimuli, rounds=ROUNDS,
+                                                                        seed=seed)
                 sub.catches[sid] = {}
 
     def session_seed(self, subject_id: int, obj: str) -> int:
@@ -596,7 +602,7 @@ def notice_page(title: str, text: str, status: int) -> HTMLResponse:
 
 
 def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token=None,
-               allowed_hosts=None, **study_options) -> FastAPI:
+               allowed_hosts=None, design=designs.DEFAULT, **study_options) -> FastAPI:
     """The study's FastAPI app; ``app.state.admin_token`` guards ``/api/admin/*``.
 
     ``allowed_hosts``: Host header names accepted (others get 400), which stops DNS-rebinding
@@ -604,7 +610,7 @@ def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token
     names; None accepts any host. ``study_options``: the keyword options of :class:`Study`
     (recruitment, consent, completion code/URL, catch trials, objects per subject, target).
     """
-    study = Study(dataset_dir, db_path, objects, render, **study_options)
+    study = Study(dataset_dir, db_path, objects, render, design=design, **study_options)
     app = FastAPI(title="Shape Grading study", docs_url=None, redoc_url=None, openapi_url=None,
                   on_shutdown=[study.writer.close])
     if allowed_hosts is not None:
@@ -668,7 +674,7 @@ def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token
     @app.get("/api/config")
     def config():
         return {"render": study.render, "objects": study.objects, "rounds": ROUNDS,
-                "age_bands": list(AGE_BANDS), "genders": list(GENDERS),
+                "design": study.design, "age_bands": list(AGE_BANDS), "genders": list(GENDERS),
                 "objects_per_subject": study.per_subject, "consent": study.consent,
                 "recruitment": None if study.recruitment is None else {
                     "platform": study.recruitment,
@@ -756,6 +762,8 @@ def create_app(dataset_dir, db_path, objects=None, render="diffuse", admin_token
             data = export.zip_bytes(study.store, study.dataset.root)
         except export.NothingToExport as exc:
             raise HTTPException(409, str(exc)) from None
+        except OutputError as exc:      # a full disk under the temporary folder: one line
+            raise HTTPException(507, str(exc)) from None
         return Response(data, media_type="application/zip", headers={
             "Content-Disposition": 'attachment; filename="shape-grading-study.zip"'})
 

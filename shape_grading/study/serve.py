@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ShapeGradingError
+from .designs import DEFAULT, DESIGNS
 from .recruitment import PLATFORMS
 
 
@@ -28,6 +29,9 @@ def add_arguments(parser) -> None:
                          help="comma-separated objects to grade (default: every object)")
     serve_p.add_argument("--render", default="diffuse", choices=("diffuse", "mid", "specular"),
                          help="render style of this study (default diffuse)")
+    serve_p.add_argument("--design", default=DEFAULT, choices=DESIGNS,
+                         help="how sessions pick their pairs: swiss (the paper's tournament, "
+                         "default), asap (active sampling) or random (docs/pairwise.md)")
     online = serve_p.add_argument_group("running it online (docs/running-a-study.md)")
     online.add_argument("--recruitment", choices=sorted(PLATFORMS),
                         help="participants arrive from this platform with their IDs in the URL "
@@ -87,7 +91,8 @@ def admin_token_from(path) -> str:
 
 
 def serve(dataset, db, host="127.0.0.1", port=8000, objects=None, render="diffuse",
-          admin_token=None, allowed_hosts=None, proxy=False, **study_options) -> None:
+          admin_token=None, allowed_hosts=None, proxy=False, design=DEFAULT,
+          **study_options) -> None:
     """Build the app, print its URL and admin token, and run uvicorn until interrupted.
 
     ``allowed_hosts``: Host names answered to (plus the loopback names for a loopback ``host``);
@@ -103,7 +108,7 @@ def serve(dataset, db, host="127.0.0.1", port=8000, objects=None, render="diffus
     else:
         hosts = LOOPBACK_NAMES if _is_loopback(host) else None
     app = create_app(dataset, db, objects=objects, render=render, admin_token=admin_token,
-                     allowed_hosts=hosts, **study_options)
+                     allowed_hosts=hosts, design=design, **study_options)
     shown = f"[{host}]" if ":" in host else host
     print(f"Shape Grading study: http://{shown}:{port}/", flush=True)
     print(f"admin token (Authorization: Bearer ...): {app.state.admin_token}", flush=True)
@@ -135,6 +140,7 @@ def main(args) -> int:
             raise ShapeGradingError(f"{args.consent}: the consent text is empty")
     token = admin_token_from(args.admin_token_file) if args.admin_token_file else None
     serve(args.dataset, args.db, args.host, args.port, objects, args.render, admin_token=token,
+          design=args.design,
           allowed_hosts=args.allowed_host, proxy=args.proxy, recruitment=args.recruitment,
           consent=consent, completion_code=args.completion_code,
           completion_url=args.completion_url, catch_rate=args.catch_rate,

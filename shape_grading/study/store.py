@@ -11,7 +11,7 @@ Durability and concurrency:
   loses at most the judgment in flight; an invalid choice leaves the database unchanged.
 - One connection per thread (and per process: a forked child opens its own).
 
-Tables (schema version 3, kept in ``meta.schema_version``):
+Tables (schema version 4, kept in ``meta.schema_version``):
 
 - ``subjects(id, label, simulated, age_band, gender, created, consent_at, completion_code)`` —
   ``consent_at``: when the subject accepted the study's consent text (NULL: none was asked);
@@ -20,7 +20,8 @@ Tables (schema version 3, kept in ``meta.schema_version``):
   source, source_error)`` — ``stimuli`` is a JSON list of mesh names; ``status`` is ``active``,
   ``complete`` (all rounds judged) or ``imported`` (final points read from a published file;
   no pairwise judgments); ``accepted`` / ``source`` / ``source_error`` hold an imported file's
-  screening flag (1 = T, 0 = F), file name and raw error token, NULL for played sessions.
+  screening flag (1 = T, 0 = F), file name and raw error token, NULL for played sessions;
+  ``design`` (schema 3) names the pair design (:mod:`.designs`, ``swiss`` for older files).
 - ``judgments(id, session_id, round, position, mesh_a, mesh_b, winner, created, response_ms)``
   — ``position`` is the 0-based order of recording within the session.
 - ``imported_points(session_id, position, mesh, points)`` — final points of imported sessions,
@@ -43,6 +44,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import errno
 import json
 import math
 import hashlib
@@ -55,9 +57,11 @@ from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
 from ..errors import ShapeGradingError
+from ..fileio import output_error
+from . import designs
 from .tournament import SwissTournament, TournamentError
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 RENDERS = ("diffuse", "mid", "specular")
 BUSY_TIMEOUT_MS = 30_000
 
@@ -118,10 +122,16 @@ CREATE INDEX sessions_object ON sessions(object);
 UPDATE meta SET value = '2' WHERE key = 'schema_version';
 """
 
-# Version 2 -> 3: consent and completion codes, platform participants, catch trials; the indexes
+# Version 2 -> 3: the pair design of each session (sessions before it are Swiss).
+_UPGRADE_2_TO_3 = """
+ALTER TABLE sessions ADD COLUMN design TEXT NOT NULL DEFAULT 'swiss';
+UPDATE meta SET value = '3' WHERE key = 'schema_version';
+"""
+
+# Version 3 -> 4: consent and completion codes, platform participants, catch trials; the indexes
 # the server's per-subject reads and the live progress use. The participant secret is written
 # by JudgmentStore._upgrade (random per file).
-_UPGRADE_2_TO_3 = """
+_UPGRADE_3_TO_4 = """
 ALTER TABLE subjects ADD COLUMN consent_at TEXT;
 ALTER TABLE subjects ADD COLUMN completion_code TEXT;
 CREATE TABLE participants (
@@ -146,15 +156,24 @@ CREATE TABLE catch_trials (
 );
 CREATE INDEX sessions_subject ON sessions(subject_id);
 CREATE INDEX judgments_created ON judgments(created);
-UPDATE meta SET value = '3' WHERE key = 'schema_version';
+UPDATE meta SET value = '4' WHERE key = 'schema_version';
 """
 
 # from-version -> script bringing the file to from-version + 1
-_UPGRADES = {1: _UPGRADE_1_TO_2, 2: _UPGRADE_2_TO_3}
+_UPGRADES = {1: _UPGRADE_1_TO_2, 2: _UPGRADE_2_TO_3, 3: _UPGRADE_3_TO_4}
 
 
 class StoreError(ShapeGradingError):
     """The database file is unusable or a request names something that is not in it."""
+
+
+def _disk_full(exc: sqlite3.DatabaseError) -> bool:
+    """SQLite's "database or disk is full" (SQLITE_FULL)."""
+    return getattr(exc, "sqlite_errorcode", None) == 13 or "disk is full" in str(exc)
+
+
+def _full_error(exc: sqlite3.DatabaseError) -> OSError:
+    return OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)} (SQLite: {exc})")
 
 
 def _now() -> str:
@@ -189,6 +208,8 @@ class JudgmentStore:
                 con.execute(f"PRAGMA synchronous = {self._synchronous}")
                 con.execute("PRAGMA foreign_keys = ON")
             except sqlite3.DatabaseError as exc:
+                if _disk_full(exc):
+                    raise output_error(self.path, _full_error(exc)) from None
                 raise StoreError(f"{self.path}: not a usable SQLite database ({exc})") from None
             self._local.con, self._local.pid = con, os.getpid()
         return con
@@ -200,10 +221,13 @@ class JudgmentStore:
         con.execute("BEGIN IMMEDIATE")
         try:
             yield con
-        except BaseException:
-            con.execute("ROLLBACK")
+            con.execute("COMMIT")
+        except BaseException as exc:
+            if con.in_transaction:
+                con.execute("ROLLBACK")
+            if isinstance(exc, sqlite3.DatabaseError) and _disk_full(exc):
+                raise output_error(self.path, _full_error(exc)) from None
             raise
-        con.execute("COMMIT")
 
     def close(self) -> None:
         """Close this thread's connection (a later call reopens one)."""
@@ -247,7 +271,7 @@ class JudgmentStore:
             for script in scripts:
                 for statement in _statements(script):
                     con.execute(statement)
-            if version < 3:
+            if version < 4:
                 con.execute("INSERT INTO meta VALUES ('participant_secret', ?)",
                             (secrets.token_hex(32),))
 
@@ -324,23 +348,28 @@ class JudgmentStore:
             raise StoreError(f"render must be one of {', '.join(RENDERS)}, got {render!r}")
 
     def start_session(self, subject_id: int, object: str, stimuli: Sequence[str], seed: int,
-                      render: str = "diffuse", rounds: int = 6) -> int:
-        """A new session of ``subject_id`` grading ``stimuli`` (mesh names) of ``object``."""
+                      render: str = "diffuse", rounds: int = 6,
+                      design: str = designs.DEFAULT) -> int:
+        """A new session of ``subject_id`` grading ``stimuli`` (mesh names) of ``object``, its
+        pairs drawn by ``design`` (:mod:`.designs`; the paper's Swiss system by default)."""
         with self._write() as con:
-            return self.insert_session(con, subject_id, object, stimuli, seed, render, rounds)
+            return self.insert_session(con, subject_id, object, stimuli, seed, render, rounds,
+                                       design)
 
     @classmethod
     def insert_session(cls, con: sqlite3.Connection, subject_id: int, object: str,
                        stimuli: Sequence[str], seed: int, render: str = "diffuse",
-                       rounds: int = 6) -> int:
+                       rounds: int = 6, design: str = designs.DEFAULT) -> int:
         """:meth:`start_session` inside the caller's transaction."""
         cls._check_session_fields(object, render)
-        t = SwissTournament(stimuli, rounds=rounds, seed=seed)  # validates stimuli/rounds/seed
+        # validates design/stimuli/rounds/seed
+        t = designs.get(design).Session(stimuli, rounds=rounds, seed=seed)
         cls._check_subject(con, subject_id)
         cur = con.execute(
             "INSERT INTO sessions (subject_id, object, stimuli, rounds, seed, render, created,"
-            " status) VALUES (?, ?, ?, ?, ?, ?, ?, 'active')",
-            (subject_id, object, json.dumps(list(t.stimuli)), t.rounds, t.seed, render, _now()))
+            " status, design) VALUES (?, ?, ?, ?, ?, ?, ?, 'active', ?)",
+            (subject_id, object, json.dumps(list(t.stimuli)), t.rounds, t.seed, render, _now(),
+             design))
         return int(cur.lastrowid)
 
     def import_session(self, subject_id: int, object: str, points: Mapping[str, int], *,
@@ -376,7 +405,7 @@ class JudgmentStore:
         subject's fields.
 
         Keys: id, subject_id, label, simulated, age_band, gender, object, stimuli (list), rounds,
-        seed, render, created, status, complete (bool), imported (bool), accepted, source,
+        seed, render, design, created, status, complete (bool), imported (bool), accepted, source,
         source_error, n_judgments.
         """
         sql = ("SELECT s.*, u.label, u.simulated, u.age_band, u.gender,"
@@ -412,7 +441,8 @@ class JudgmentStore:
         if row["status"] == "imported":
             raise TournamentError(f"session {session_id} was imported with final points only; "
                                   "it has no tournament to replay or continue")
-        t = SwissTournament(json.loads(row["stimuli"]), rounds=row["rounds"], seed=row["seed"])
+        session = designs.get(row["design"]).Session
+        t = session(json.loads(row["stimuli"]), rounds=row["rounds"], seed=row["seed"])
         for j in con.execute("SELECT round, mesh_a, mesh_b, winner FROM judgments"
                              " WHERE session_id = ? ORDER BY position", (session_id,)):
             if j["round"] != t.round:
