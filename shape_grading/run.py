@@ -89,7 +89,7 @@ def _database_state(db: Path) -> tuple[int, str]:
 
 
 def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, oracle: str,
-                  noise: float, seed: int, say) -> Path:
+                  noise: float, seed: int, jobs: int, say) -> Path:
     """Path of the human scores to use, computing them if needed (module docstring order)."""
     human_dir = out / "human"
     human_csv = human_dir / "human_scores.csv"
@@ -101,7 +101,7 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
         source = {"database": str(db.resolve()), "state": state}
         if not human_csv.is_file() or _json(source_file) != source:
             say(f"scores: from the judgment database {db}")
-            scores(db, out=human_dir, dataset=ds_dir)
+            scores(db, out=human_dir, dataset=ds_dir, jobs=jobs)
             write_json(source_file, source)
         return human_csv
     official = ds_dir / "human" / "human_scores.csv"
@@ -126,7 +126,7 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
     sim_db.parent.mkdir(parents=True, exist_ok=True)
     simulate(ds_dir, sim_db, subjects, oracle=oracle, noise=noise, seed=seed,
              measure=metrics_csv if oracle != "levels" else None)
-    scores(sim_db, out=human_dir, dataset=ds_dir, seed=seed)
+    scores(sim_db, out=human_dir, dataset=ds_dir, seed=seed, jobs=jobs)
     write_json(human_dir / SIMULATION_FILE, settings)
     return human_csv
 
@@ -178,7 +178,8 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
     except _Incomplete:
         pass
 
-    scores_csv = _human_scores(ds_dir, out, metrics_csv, subjects, oracle, noise, seed, say)
+    scores_csv = _human_scores(ds_dir, out, metrics_csv, subjects, oracle, noise, seed,
+                               jobs or default_jobs(), say)
 
     weights = out / "weights" / "weights.json"
     heldout = weights.parent / HELDOUT_FILE

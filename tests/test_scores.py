@@ -97,6 +97,19 @@ def test_table_matches_an_independent_aggregation(tmp_path):
         (1, 4, 4, "human")
 
 
+def test_worker_processes_do_not_change_the_scores(tmp_path):
+    # each object's bootstrap has its own random stream: fitting objects in parallel is exact
+    store = JudgmentStore(tmp_path / "j.sqlite", durable=False)
+    human = store.add_subject(label="h")
+    for obj in ("cow", "pig"):
+        for s in range(3):
+            play_random(store, human, obj, s + (10 if obj == "pig" else 0))
+    inline = compute_scores(store, max_error=1e9, bootstrap=20, jobs=1).table
+    pooled = compute_scores(store, max_error=1e9, bootstrap=20, jobs=2).table
+    assert set(inline["object"]) == {"cow", "pig"}
+    pd.testing.assert_frame_equal(inline, pooled, check_exact=True)
+
+
 def test_bradley_terry_agrees_with_a_direct_maximum_likelihood_fit(tmp_path):
     store = JudgmentStore(tmp_path / "j.sqlite", durable=False)
     human = store.add_subject()

@@ -42,6 +42,7 @@ import pandas as pd
 
 from ..dataset.published import write_user_study_stats
 from ..errors import ShapeGradingError
+from ..executors import local_executor
 from ..fileio import write_json, write_text
 from . import subjects
 from .store import JudgmentStore
@@ -196,8 +197,11 @@ def careless(store: JudgmentStore, sessions: list[dict], max_catch_failures: int
 def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | None = None,
                    bootstrap: int = BOOTSTRAP, seed: int = 0,
                    max_catch_failures: int = MAX_CATCH_FAILURES,
-                   min_response_ms: float | None = None) -> Scores:
-    """Screen the store's complete sessions and aggregate them into per-mesh scores."""
+                   min_response_ms: float | None = None, jobs: int = 1) -> Scores:
+    """Screen the store's complete sessions and aggregate them into per-mesh scores.
+
+    ``jobs``: worker processes for the objects' bootstrap fits (1 = in this process); each object
+    has its own random stream, so the scores do not depend on ``jobs``."""
     if max_error is not None and not (math.isfinite(max_error) and max_error >= 0):
         raise ShapeGradingError(f"--max-error must be a non-negative number, got {max_error}")
     if max_catch_failures < 0:
@@ -232,6 +236,7 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
                                 f"({len(sessions)} sessions in total)")
     nulls: dict[tuple[int, int], np.ndarray] = {}
     rows, per_session, objects_info, verdicts = [], [], {}, {}
+    fitting = []   # (object, meshes, kept points, observers, per-session wins) to fit
     for obj in [o for o in object_order if any(s["object"] == o for s in pool)]:
         group = [s for s in pool if s["object"] == obj]
         meshes = sorted(group[0]["stimuli"], key=lambda m: split_mesh_name(obj, m))
@@ -277,14 +282,21 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
             for j in store.judgments(s["id"]):
                 loser = j["mesh_b"] if j["winner"] == j["mesh_a"] else j["mesh_a"]
                 wins[n, index[j["winner"]], index[loser]] += 1
-        fits = fit_with_bootstrap(wins, bootstrap, np.random.default_rng(_object_seed(seed, obj)))
-        (bt, low, high), (jod, jod_low, jod_high) = fits["bt"], fits["jod"]
-        std = kept_points.std(axis=0, ddof=1) if len(kept) > 1 else np.full(len(meshes), np.nan)
-        for i, m in enumerate(meshes):
-            kind, level = split_mesh_name(obj, m)
-            rows.append((obj, kind, level, kept_points[:, i].mean(), std[i], len(kept), observers,
-                         bt[i], low[i], high[i], jod[i], jod_low[i], jod_high[i]))
+        fitting.append((obj, meshes, kept_points, observers, wins))
         objects_info[obj]["sessions_with_choices"] = len(played)
+    with local_executor(jobs) as pool:     # the bootstrap fits dominate: one object per task
+        fits = [pool.submit(fit_with_bootstrap, wins, bootstrap,
+                            np.random.default_rng(_object_seed(seed, obj)))
+                for obj, _, _, _, wins in fitting]
+        for (obj, meshes, kept_points, observers, _), future in zip(fitting, fits):
+            fit = future.result()
+            (bt, low, high), (jod, jod_low, jod_high) = fit["bt"], fit["jod"]
+            n = len(kept_points)
+            std = kept_points.std(axis=0, ddof=1) if n > 1 else np.full(len(meshes), np.nan)
+            for i, m in enumerate(meshes):
+                kind, level = split_mesh_name(obj, m)
+                rows.append((obj, kind, level, kept_points[:, i].mean(), std[i], n, observers,
+                             bt[i], low[i], high[i], jod[i], jod_low[i], jod_high[i]))
     table = pd.DataFrame(rows, columns=COLUMNS)
     for entry in per_session:
         entry.update(figures.get(entry["id"], {}))
@@ -367,7 +379,7 @@ def write_scores(result: Scores, out_dir) -> list[Path]:
 
 def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed=0,
            import_subjects=None, export_subjects=None, max_catch_failures=MAX_CATCH_FAILURES,
-           min_response_ms=None) -> Scores:
+           min_response_ms=None, jobs=1) -> Scores:
     """The ``scores`` command as a function; ``out`` defaults to ``{db folder}/human``.
 
     ``db`` must exist (a mistyped path is refused, not created) unless ``import_subjects`` fills it.
@@ -379,7 +391,7 @@ def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed
     if import_subjects is not None:
         subjects.import_subjects(store, import_subjects)
     result = compute_scores(store, dataset, max_error, bootstrap, seed, max_catch_failures,
-                            min_response_ms)
+                            min_response_ms, jobs)
     write_scores(result, Path(db).parent / "human" if out is None else out)
     if export_subjects is not None:
         subjects.export_subjects(store, export_subjects, result.verdicts)
@@ -405,6 +417,9 @@ def add_arguments(parser) -> None:
                         help=f"bootstrap replicates for the Bradley–Terry intervals (default "
                         f"{BOOTSTRAP}; 0 = none)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random-answer null and bootstrap")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="worker processes for the bootstrap fits, one object each (default 1; "
+                        "the scores do not depend on it)")
     parser.add_argument("--import-subjects", metavar="DIR",
                         help="first import the published per-subject JSON files of DIR into --db")
     parser.add_argument("--export-subjects", metavar="DIR",
@@ -414,7 +429,7 @@ def add_arguments(parser) -> None:
 def main(args) -> int:
     result = scores(args.db, args.out, args.dataset, args.max_error, args.bootstrap, args.seed,
                     args.import_subjects, args.export_subjects, args.max_catch_failures,
-                    args.min_response_ms)
+                    args.min_response_ms, args.jobs)
     n = result.sidecar["n_sessions"]
     out = args.out or str(Path(args.db).parent / "human")
     print(f"{result.sidecar['observers']}: {len(result.sidecar['objects'])} objects, "
