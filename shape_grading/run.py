@@ -206,7 +206,7 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
         say(f"report: -> {report_dir}")
         report(ds_dir, report_dir, metrics_csv, scores_csv,
                weights.parent if weights.is_file() else None, n_boot=bootstrap, seed=seed,
-               progress=progress, allow_missing=allow_missing)
+               progress=progress, allow_missing=allow_missing, jobs=jobs or default_jobs())
 
     steps.run("report", [index], inputs,
               {"bootstrap": bootstrap, "seed": seed, "allow_missing": allow_missing}, do_report)

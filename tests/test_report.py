@@ -159,6 +159,17 @@ def test_report_tables_provenance_and_page(tiny, tmp_path):
     screening = summary["screening"]
     assert screening.startswith("6 of 6 complete sessions counted; rejected: 0 for catch trials")
     assert f"<p>Sessions: {screening}.</p>" in page
+    # figures drawn by two worker processes while the tables are computed: the same files
+    pooled = report(dataset, tmp_path / "pooled", csv, scores_csv, weights_dir, n_boot=50,
+                    progress=False, jobs=2).parent
+    files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(pooled) for p in pooled.rglob("*") if p.is_file())
+    for name in files:
+        if name.name == "report.json":
+            ours, theirs = (json.loads((d / name).read_text()) for d in (out, pooled))
+            assert {**ours, "seconds": 0} == {**theirs, "seconds": 0}
+        else:
+            assert (out / name).read_bytes() == (pooled / name).read_bytes(), name
 
 
 def test_report_without_learned_weights_marks_saucd_weighted_unavailable(tiny, tmp_path):

@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from concurrent.futures import as_completed
 from html import escape
 from pathlib import Path
 
@@ -39,6 +40,7 @@ from tqdm import tqdm
 from ..dataset import quality
 from ..dataset.reader import Dataset
 from ..errors import ShapeGradingError
+from ..executors import local_executor
 from ..fileio import write_json, write_text
 from ..outputs import (MEASURE_TABLE, SCORES_TABLE, SIMULATION_FILE, WEIGHTS_DIR, pipeline_path,
                        read_human_scores, read_measure_table, recorded_directions)
@@ -168,12 +170,35 @@ def _paired_tests(bench: Benchmark, tidy: pd.DataFrame) -> pd.DataFrame:
 
 def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: int = 1000,
            seed: int = 0, contact_sheets: bool = True, progress: bool = True,
-           draw: bool = True, allow_missing: bool = False) -> Path:
+           draw: bool = True, allow_missing: bool = False, jobs: int = 1) -> Path:
     """Write the report into ``out``; return the path of its ``index.html``.
 
     ``draw=False`` skips every figure (tables and page only); ``contact_sheets=False`` only the
-    rendered contact sheets; ``allow_missing`` averages over the objects that have scores.
+    rendered contact sheets; ``allow_missing`` averages over the objects that have scores;
+    ``jobs``: worker processes that draw the objects' figures while the tables are computed
+    (1 = all in this process, one after another).
     """
+    with local_executor(jobs) as pool:
+        return _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed,
+                             contact_sheets, progress, draw, allow_missing)
+
+
+def _object_figures(bench: Benchmark, ds: Dataset, obj: str, fig_dir: Path, labels: dict,
+                    note: str, cache_dir, contact_sheets: bool) -> list[str]:
+    """Draw one object's scatter plots, spectra and contact sheet; return the problems met."""
+    figures.scatter_object(bench, obj, fig_dir / f"scatter_{obj}.png", labels, note)
+    problems = []
+    try:
+        figures.spectra_object(ds, obj, fig_dir / f"spectra_{obj}.png", cache_dir=cache_dir)
+    except (ValueError, MemoryError, ShapeGradingError) as exc:
+        problems.append(f"spectra of {obj}: {exc}")
+    if contact_sheets:
+        contact_sheet(ds, obj, fig_dir / f"contact_{obj}.png")
+    return problems
+
+
+def _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed, contact_sheets,
+                  progress, draw, allow_missing) -> Path:
     if n_boot < 0:
         raise ShapeGradingError(f"--bootstrap must be >= 0, got {n_boot}")
     started = time.perf_counter()
@@ -204,6 +229,12 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
         raise ShapeGradingError(f"{scores}: no mesh of {measure} has both a value and a human "
                                 f"score (score objects: {sorted(set(human['object']))})")
     tidy = bench.table()
+    fig_dir = out / "figures"
+    contact_sheets = contact_sheets and draw
+    cache_dir = info.get("spectrum_cache") or ds.root / "cache" / "spectra"
+    drawing = [pool.submit(_object_figures, bench, ds, obj, fig_dir, labels, note or "",
+                           cache_dir, contact_sheets)          # while the tables are computed
+               for obj in (_drawn(ds, unscored) if draw else [])]
     tidy_out = tidy.assign(observers=note or "human")
     write_text(out / "benchmark.csv", tidy_out.to_csv(index=False, float_format="%.6f"))
     footer = " ".join(filter(None, [scope, f"Scores: {source}." if source else None]))
@@ -221,7 +252,6 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
     write_text(out / "warnings.csv", warned.to_csv(index=False))
     mono_summary = monotonicity_summary(mono)
 
-    fig_dir = out / "figures"
     problems = []
     weights_doc = None
     if weights_dir is not None and (weights_dir / "weights.json").is_file():
@@ -232,17 +262,9 @@ def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: in
             figures.kinds_figure(kinds, fig_dir / "kinds_srocc.png", labels, note or "")
         if weights_doc is not None:
             figures.weights_figure(weights_doc, fig_dir / "weights.png")
-    contact_sheets = contact_sheets and draw
-    cache_dir = info.get("spectrum_cache") or ds.root / "cache" / "spectra"
-    for obj in tqdm(_drawn(ds, unscored) if draw else [], desc="report figures", unit="object",
-                    disable=not progress):
-        figures.scatter_object(bench, obj, fig_dir / f"scatter_{obj}.png", labels, note or "")
-        try:
-            figures.spectra_object(ds, obj, fig_dir / f"spectra_{obj}.png", cache_dir=cache_dir)
-        except (ValueError, MemoryError, ShapeGradingError) as exc:
-            problems.append(f"spectra of {obj}: {exc}")
-        if contact_sheets:
-            contact_sheet(ds, obj, fig_dir / f"contact_{obj}.png")
+    for future in tqdm(as_completed(drawing), total=len(drawing), desc="report figures",
+                       unit="object", disable=not progress):
+        problems += future.result()
 
     counts = dict(_counts(tidy, bench), objects_without_scores=unscored)
     summary = {"format": "shape-grading-report/1", "dataset": str(ds.root),
@@ -523,11 +545,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--allow-missing", action="store_true",
                         help="average over the objects that have human scores (default: an "
                         "object without scores is an error)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="worker processes drawing the objects' figures while the tables are "
+                        "computed (default 1)")
 
 
 def main(args) -> int:
     index = report(args.dataset, args.out, args.measure, args.scores, args.weights_dir,
                    args.bootstrap, args.seed, not args.no_contact_sheets,
-                   draw=not args.no_figures, allow_missing=args.allow_missing)
+                   draw=not args.no_figures, allow_missing=args.allow_missing, jobs=args.jobs)
     print(index)
     return 0
