@@ -17,12 +17,19 @@ SAMPLES = 3000  # surface samples per mesh in these tests (the default is 30000)
 CONNECTIVITY_CHANGING = {"lowerResolution", "outlyingReconNoise", "poissonReconNoise"}
 
 
-def small_copy(dataset, dest, meshes=3):
-    """A dataset folder with the first object's reference and its first ``meshes`` meshes."""
+def small_copy(dataset, dest, meshes=3, one_per_kind=False):
+    """A dataset folder with the first object's reference and its first ``meshes`` meshes, or
+    (``one_per_kind``) one mesh of each kind, the levels taken in turn (1, 2, 3, 4, 1, ...)."""
     info = json.loads((dataset / "dataset.json").read_text())
     obj = next(iter(info["objects"]))
     info["objects"] = {obj: info["objects"][obj]}
-    info["meshes"] = [m for m in info["meshes"] if m["object"] == obj][:meshes]
+    info["meshes"] = [m for m in info["meshes"] if m["object"] == obj]
+    if one_per_kind:
+        kinds = sorted({m["kind"] for m in info["meshes"]})
+        info["meshes"] = [m for m in info["meshes"]
+                          if m["level"] == kinds.index(m["kind"]) % 4 + 1]
+    else:
+        info["meshes"] = info["meshes"][:meshes]
     for rel in [info["objects"][obj]["path"]] + [m["path"] for m in info["meshes"]]:
         (dest / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(dataset / rel, dest / rel)
@@ -35,7 +42,7 @@ def test_measure_all_metrics_on_quick_dataset_local_and_dask(quick_dataset, tmp_
                                                              capsys):
     """Every metric × every mesh on the local pool (2 workers); only ssfid is unavailable (no
     weights) and dihedral_error n/a where the connectivity changes, exit status 0; then a
-    two-worker Dask LocalCluster gives the same table."""
+    two-worker Dask LocalCluster gives the same cells on one mesh of each kind."""
     monkeypatch.delenv("SHAPE_GRADING_SSFID_WEIGHTS", raising=False)
     out = tmp_path / "local" / "metrics.csv"
     status = cli.main(["measure", "--dataset", str(quick_dataset), "--out", str(out),
@@ -82,18 +89,25 @@ def test_measure_all_metrics_on_quick_dataset_local_and_dask(quick_dataset, tmp_
     assert np.allclose(sums.to_numpy(), pivot["saucd"].to_numpy(), rtol=1e-9)
     assert any((quick_dataset / "cache" / "spectra").iterdir())  # the default spectrum cache
 
-    # --- the same table (values equal) from a two-worker Dask LocalCluster, with its own
-    # spectrum cache so that it recomputes every spectrum (one test: the local run is shared)
-    csv = measure(quick_dataset, out=tmp_path / "dask" / "metrics.csv", jobs=2, executor="dask",
+    # --- the same values from a two-worker Dask LocalCluster, on one object's mesh of each kind
+    # (the cells of a pair depend on that pair only), with its own spectrum cache so that it
+    # recomputes every spectrum (one test: the local run is shared)
+    small = small_copy(quick_dataset, tmp_path / "small", one_per_kind=True)
+    csv = measure(small, out=tmp_path / "dask" / "metrics.csv", jobs=2, executor="dask",
                   samples=SAMPLES, progress=False, cache_dir=tmp_path / "dask" / "spectra")
-    local = pd.read_parquet(out.with_suffix(".parquet"))
     dask = pd.read_parquet(csv.with_suffix(".parquet"))
+    pairs = dask[["object", "kind", "level"]].drop_duplicates()
+    assert len(pairs) == 7 and set(pairs["kind"]) == set(table["kind"])
+    assert set(pairs["level"]) == {1, 2, 3, 4} and len(set(pairs["object"])) == 1
     columns = ["object", "kind", "level", "metric", "error"]
-    assert len(dask) == 2 * 28 * len(parse_metrics("default"))
+    local = pd.read_parquet(out.with_suffix(".parquet")).merge(pairs).reset_index(drop=True)
+    assert len(dask) == 7 * len(parse_metrics("default")) == len(local)
+    assert set(dask["error"].str.split(":").str[0]) == {"", "unavailable", "n/a"}
     assert local[columns].equals(dask[columns])
     assert np.array_equal(local["value"].to_numpy(), dask["value"].to_numpy(), equal_nan=True)
     knots = [pd.read_parquet(p.parent / "knot_masses.parquet") for p in (out, csv)]
-    assert knots[0].equals(knots[1])
+    knots[0] = knots[0].merge(pairs).reset_index(drop=True)
+    assert len(knots[1]) == 7 * 20 and knots[0].equals(knots[1])
     assert json.loads((csv.parent / "measure.json").read_text())["executor"] == "dask"
 
 
@@ -116,6 +130,35 @@ def test_resume_keeps_finished_cells_and_recomputes_the_rest(quick_dataset, tmp_
     measure(data, metrics="chamfer,hausdorff", jobs=1, samples=1000, progress=False)
     changed = pd.read_parquet(csv.with_suffix(".parquet"))
     assert not np.array_equal(changed["value"], full["value"])
+
+
+def test_profile_metric_settings_apply_and_samples_option_wins(quick_dataset, tmp_path):
+    """The dataset profile's ``measure`` settings replace the metrics' defaults and are recorded
+    (so a change recomputes); ``samples=`` still wins; a bad setting is refused by name."""
+    data = small_copy(quick_dataset, tmp_path / "data", meshes=1)
+    profile = json.loads((data / "dataset.json").read_text())["manifest"]["measure"]
+    assert profile["samples"] == 3000 and profile["iou"] == {"resolution": 64}
+    csv = measure(data, metrics="iou,chamfer,fscore", jobs=1, progress=False)
+    settings = json.loads((csv.parent / "measure.json").read_text())["settings"]
+    assert settings == {"iou": {"resolution": 64}, "chamfer": {"samples": 3000, "seed": 0},
+                        "fscore": {"samples": 3000, "seed": 0}}
+    table = pd.read_parquet(csv.with_suffix(".parquet")).set_index("metric")["value"]
+    info = json.loads((data / "dataset.json").read_text())
+    mesh = info["meshes"][0]
+    test, reference = data / mesh["path"], data / info["objects"][mesh["object"]]["path"]
+    assert table["iou"] == metrics.get("iou")(test, reference, resolution=64)
+    assert table["iou"] != metrics.get("iou")(test, reference)  # not the 128-cell default
+    assert table["chamfer"] == metrics.get("chamfer")(test, reference, samples=3000)
+    csv = measure(data, metrics="chamfer", out=tmp_path / "m2" / "metrics.csv", jobs=1,
+                  samples=500, progress=False)
+    settings = json.loads((csv.parent / "measure.json").read_text())["settings"]
+    assert settings == {"chamfer": {"samples": 500, "seed": 0}}
+    for bad, message in (({"iou": {"views": 3}}, r"measure\.iou\.views: not an option of iou"),
+                         ({"voxels": {"resolution": 3}}, r"measure\.voxels: unknown metric")):
+        info["manifest"]["measure"] = bad
+        (data / "dataset.json").write_text(json.dumps(info))
+        with pytest.raises(ShapeGradingError, match=r"dataset\.json: " + message):
+            measure(data, metrics="iou", jobs=1, progress=False)
 
 
 def test_failed_cell_is_recorded_and_others_run(quick_dataset, tmp_path, capsys):
