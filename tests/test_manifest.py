@@ -51,6 +51,11 @@ def test_default_profile_and_quick_overrides():
     assert quick.params["outlyingReconNoise"][4] == {"n": 16, "r": 0.008, "subdivisions": 1}
     assert quick.params["impulse"] == default.params["impulse"]
     assert quick.to_json()["overrides"]["kinds"]["lowerResolution"]["1"] == {"faces": 700}
+    # the quick profile's cheaper metric settings, recorded in dataset.json; none for default
+    assert quick.to_json()["measure"] == {"samples": 3000, "iou": {"resolution": 64},
+                                          "render_ssim": {"views": 6, "image_size": 128},
+                                          "render_psnr": {"views": 6, "image_size": 128}}
+    assert default.measure == {}
 
 
 def test_objects_subset_and_extra_mesh(tmp_path):
@@ -110,6 +115,12 @@ BAD = [
      r"profiles\.quick\.overrides\.kinds\.impulse\.levels\.1\.sigma: expected a number"),
     (("profiles", "quick", "overrides", "objects", "dragon"), {"faces": 10},
      r"profiles\.quick\.overrides\.objects\.dragon: unknown object"),
+    (("profiles", "default", "measure", "samples"), 0,
+     r"profiles\.default\.measure\.samples: expected a number > 0"),
+    (("profiles", "default", "measure", "iou", "resolution"), 6.5,
+     r"profiles\.default\.measure\.iou\.resolution: expected a whole number"),
+    (("profiles", "default", "measure", "iou"), 64, r"profiles\.default\.measure\.iou: expected a mapping"),
+    (("profiles", "default", "sizes"), {}, r"profiles\.default\.sizes: unknown key"),
 ]
 
 

@@ -243,9 +243,12 @@ def write_table(table: pd.DataFrame, csv: Path) -> None:
         table.to_parquet(tmp, index=False)
 
 
-def metric_options(names, samples, seed, saucd_weights, ssfid_weights) -> tuple[dict, dict]:
+def metric_options(names, samples, seed, saucd_weights, ssfid_weights,
+                   profile=None, source="") -> tuple[dict, dict]:
     """Per-metric keyword options, and the settings each metric's values depend on (for resume;
-    weights files are identified by their sha256)."""
+    weights files are identified by their sha256). ``profile``: metric name → options set by the
+    dataset's profile (the ``measure`` entry of its manifest, read from ``source``), over the
+    metrics' defaults."""
     weights = None
     if saucd_weights is not None:
         if not Path(saucd_weights).is_file():
@@ -259,6 +262,17 @@ def metric_options(names, samples, seed, saucd_weights, ssfid_weights) -> tuple[
     settings = {n: {} for n in names}
     for name in names:    # the sampled metrics take samples and seed
         options[name] = settings[name] = metrics.get(name).accepted(sampling)
+    for name, chosen in (profile or {}).items():
+        if name not in metrics.METRICS:
+            raise ShapeGradingError(f"{source}: measure.{name}: unknown metric")
+        known = metrics.METRICS[name].options
+        unknown = sorted(set(chosen) - set(known))
+        if unknown:
+            raise ShapeGradingError(f"{source}: measure.{name}.{unknown[0]}: not an option of "
+                                    f"{name} (its options: {', '.join(known)})")
+        if name in options:
+            options[name] = settings[name] = {**options[name], **chosen}
+    for name in names:
         revision = metrics.get(name).revision
         if revision:          # values of an earlier definition are not resumed
             settings[name] = {**settings[name], "revision": revision}
@@ -347,9 +361,12 @@ def run_tasks(tasks, pool, limit: int, on_result) -> None:
 
 
 def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local", scheduler=None,
-            saucd_weights=None, ssfid_weights=None, samples=DEFAULT_SAMPLES, seed=DEFAULT_SEED,
+            saucd_weights=None, ssfid_weights=None, samples=None, seed=DEFAULT_SEED,
             cache_dir=None, progress=True) -> Path:
     """Measure a dataset folder; returns the path of the metrics CSV (see module docstring).
+
+    Metric settings: the metrics' defaults, under those of the dataset's manifest profile (its
+    ``measure`` entry: ``samples`` and per-metric options), under ``samples`` when given.
 
     The table holds the metrics asked for: cells of other metrics from an earlier run into the
     same folder are dropped, finished cells of the asked ones are kept."""
@@ -361,12 +378,16 @@ def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local
             f"unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
     if scheduler and executor != "dask":
         raise ShapeGradingError("--scheduler needs --executor dask")
+    profile = dict((dataset.info.get("manifest") or {}).get("measure") or {})
+    samples = samples if samples is not None else profile.pop("samples", DEFAULT_SAMPLES)
+    profile.pop("samples", None)
     if not samples >= 1:
         raise ShapeGradingError(f"--samples must be at least 1, got {samples}")
     csv = Path(out) if out else dataset.root / "measure" / "metrics.csv"
     cache_dir = Path(cache_dir or os.environ.get(CACHE_ENV) or dataset.root / "cache" / "spectra")
     ssfid_weights = ssfid_weights or os.environ.get("SHAPE_GRADING_SSFID_WEIGHTS") or None
-    options, settings = metric_options(names, samples, seed, saucd_weights, ssfid_weights)
+    options, settings = metric_options(names, samples, seed, saucd_weights, ssfid_weights,
+                                       profile, dataset.root / "dataset.json")
     cells, knot_rows = _finished(csv, csv.parent / "measure.json", settings)
 
     want_knots = any(saucd_spectrum(n) for n in names)
@@ -488,8 +509,9 @@ def add_arguments(parser) -> None:
                              "JSON or an authors' .pth checkpoint (default all ones)")
     parser.add_argument("--ssfid-weights",
                         help="Clsshapenet_128.pth for ssfid (or env SHAPE_GRADING_SSFID_WEIGHTS)")
-    parser.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
-                        help="surface samples per mesh for the distance metrics")
+    parser.add_argument("--samples", type=int,
+                        help="surface samples per mesh for the distance metrics (default: the "
+                             f"dataset profile's, else {DEFAULT_SAMPLES})")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="sampling seed")
 
 

@@ -22,8 +22,11 @@
 #           and `accept: [gate, ...]`: quality gates this object may fail with only a warning in
 #           dataset.json (closed, manifold, components, degenerate, vertices); any other failed
 #           gate refuses the build. See docs/dataset-quality.md.
-# profiles  which objects to build, and optional `overrides`: a partial copy of `objects` / `kinds`
-#           merged over the values above (recorded in dataset.json).
+# profiles  which objects to build, optional `overrides`: a partial copy of `objects` / `kinds`
+#           merged over the values above, and optional `measure`: metric settings `measure` uses
+#           on this dataset in place of the metrics' defaults (docs/metrics.md): `samples` (surface
+#           samples of the sampled metrics) and metric name -> {option: value} (both recorded in
+#           dataset.json; `measure --samples` still wins).
 format: shape-grading-manifest/1
 seed: 20240617
 
@@ -115,3 +118,8 @@ profiles:
             2: {n: 6}
             3: {n: 8}
             4: {n: 16}
+    measure:                    # cheaper settings for tests and CI (defaults: 30000 samples,
+      samples: 3000             # 12 views of 256 px, a 128-cell IoU grid)
+      render_ssim: {views: 6, image_size: 128}
+      render_psnr: {views: 6, image_size: 128}  # the same views: the renders are shared
+      iou: {resolution: 64}

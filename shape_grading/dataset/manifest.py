@@ -11,7 +11,7 @@ import copy
 import importlib.util
 import re
 from importlib import resources
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -86,6 +86,7 @@ class Recipe:
     objects: tuple[ObjectSpec, ...]
     params: dict[str, dict[int, dict[str, float]]]
     overrides: dict  # the profile's overrides as written (recorded in dataset.json)
+    measure: dict = field(default_factory=dict)  # the profile's metric settings (``measure``)
 
     def to_json(self) -> dict:
         """JSON-ready form without absolute paths (for ``dataset.json``)."""
@@ -97,6 +98,7 @@ class Recipe:
             "objects": {o.name: o.to_json() for o in self.objects},
             "kinds": {k: {str(lv): p for lv, p in levels.items()} for k, levels in self.params.items()},
             "overrides": self.overrides,
+            "measure": self.measure,
         }
 
 
@@ -128,6 +130,20 @@ class Checker:
                       "percent": "in (0, 100]"}[domain]
             self.fail(where, f"expected a number {wanted}, got {value!r}")
         return int(value) if kind is int else value
+
+    def measure(self, value, where: str) -> dict:
+        """A profile's metric settings: ``samples`` (surface samples of the sampled metrics)
+        and metric name → {option: whole number > 0}; the names are checked by ``measure``."""
+        value = self.mapping(value, where)
+        out: dict[str, Any] = {}
+        for key, entry in value.items():
+            if key == "samples":
+                out["samples"] = self.number(entry, f"{where}.samples", int, "positive")
+                continue
+            options = self.mapping(entry, f"{where}.{key}")
+            out[str(key)] = {str(k): self.number(v, f"{where}.{key}.{k}", int, "positive")
+                             for k, v in options.items()}
+        return out
 
     def level_params(self, kind: str, level: int, value, where: str, partial: bool) -> dict:
         value = self.mapping(value, where)
@@ -271,9 +287,9 @@ def load_manifest(path: str | Path | None = None) -> tuple[Path, dict]:
     for name, entry in check.mapping(doc["profiles"], "profiles").items():
         where = f"profiles.{name}"
         entry = check.mapping(entry, where)
-        extra = sorted(set(map(str, entry)) - {"objects", "overrides"})
+        extra = sorted(set(map(str, entry)) - {"objects", "overrides", "measure"})
         if extra:
-            check.fail(f"{where}.{extra[0]}", "unknown key (expected objects, overrides)")
+            check.fail(f"{where}.{extra[0]}", "unknown key (expected objects, overrides, measure)")
         names = entry.get("objects")
         if not isinstance(names, list) or not names:
             check.fail(f"{where}.objects", f"expected a non-empty list of object names, got {_show(names)}")
@@ -292,7 +308,8 @@ def load_manifest(path: str | Path | None = None) -> tuple[Path, dict]:
                 check.fail(f"{where}.overrides.objects.{obj}", "unknown object")
             o_objects[obj] = check.object_entry(o_entry, f"{where}.overrides.objects.{obj}", partial=True)
         o_kinds = check.kinds(overrides.get("kinds") or {}, f"{where}.overrides.kinds", partial=True)
-        profiles[name] = {"objects": list(names), "overrides": {"objects": o_objects, "kinds": o_kinds}}
+        profiles[name] = {"objects": list(names), "overrides": {"objects": o_objects, "kinds": o_kinds},
+                          "measure": check.measure(entry.get("measure") or {}, f"{where}.measure")}
     return path, {"seed": seed, "kinds": kinds, "objects": objects, "profiles": profiles}
 
 
@@ -370,5 +387,6 @@ def resolve(
     }
     return Recipe(manifest_name=path.name, manifest_sha256=sha256_file(path), profile=profile,
                   seed=doc["seed"], objects=tuple(specs),
-                  params={k: params[k] for k in KINDS}, overrides=overrides)
+                  params={k: params[k] for k in KINDS}, overrides=overrides,
+                  measure=prof["measure"])
 
