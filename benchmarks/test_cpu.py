@@ -12,28 +12,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
+from make_test_timing import load, timed  # this folder is on sys.path when run as a script
+
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def load() -> str:
-    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
-
-
-def cpu_of(cmd: list[str], cwd: Path, env: dict) -> tuple[float, float, int]:
-    """(wall seconds, CPU seconds of the child and its descendants, exit status) of ``cmd``."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    began = time.perf_counter()
-    status = subprocess.run(cmd, cwd=cwd, env=env).returncode
-    wall = time.perf_counter() - began
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), status
 
 
 def main() -> None:
@@ -55,14 +41,13 @@ def main() -> None:
                     (f"base {args.base}", base, {**env, "PYTHONPATH": str(base)}),
                     ("this checkout", ROOT, env)):
                 start = load()
-                wall, cpu, status = cpu_of(cmd, cwd, side_env)
-                rows.append((label, wall, cpu, status, start, load()))
+                wall, cpu = timed(cmd, cwd, side_env)  # raises if a test fails
+                rows.append((label, wall, cpu, start, load()))
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT)
     print(f"\n{' '.join(args.nodes)}")
-    for label, wall, cpu, status, start, end in rows:
-        print(f"{label:>16}: {cpu:7.1f} s CPU, {wall:7.1f} s wall, exit {status}; "
-              f"load average {start} -> {end}")
+    for label, wall, cpu, start, end in rows:
+        print(f"{label:>16}: {cpu:7.1f} s CPU, {wall:7.1f} s wall; load average {start} -> {end}")
     print(f"CPU ratio this/base: {rows[1][2] / rows[0][2]:.2f}")
 
 
