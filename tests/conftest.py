@@ -18,6 +18,7 @@ from shape_grading.dataset.manifest import resolve
 # tests of the session's installed run (one xdist group: one worker, no waiting on the other's
 # lock; make test passes --dist loadgroup), then these (node-id endings, slowest first).
 SLOW_FIRST = ["test_measure.py::test_measure_all_metrics_on_quick_dataset_local_and_dask",
+              "test_build_determinism.py::test_default_references_do_not_depend_on_threads_or_load",
               "test_quality.py::test_accept_lets_the_failed_gates_through_with_warnings",
               "test_study_browser.py::test_whole_session_by_clicking",
               "test_run.py::test_run_prefers_a_judgment_database_then_the_datasets_human_scores",
