@@ -4,7 +4,9 @@ Each side runs ``pytest -p no:xdist -p no:cacheprovider NODE...`` in a child pro
 from a temporary ``git worktree`` of ``--base``, imported ahead of this checkout through
 PYTHONPATH, with this checkout's venv) and prints its wall time, its CPU time (the process and
 all its waited-for descendants: worker pools, Dask workers; less sensitive to a shared machine's
-load than the wall time) and the load average before and after.
+load than the wall time) and the load average before and after. Not for the tests of the
+installed wheel (``installed_quick_run``): with the base on PYTHONPATH, the wheel's dependency
+walk does not resolve (uvloop not found); compare those in one checkout instead.
 
 Usage: python benchmarks/test_cpu.py [--base main] tests/test_x.py::test_y ...
 """
