@@ -148,11 +148,12 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
     subjects = PROFILES[profile]["subjects"] if subjects is None else subjects
     bootstrap = PROFILES[profile]["bootstrap"] if bootstrap is None else bootstrap
     out = Path(out) if out else Path("out") / profile
+    workers = jobs or default_jobs()   # build, scores and report; measure records its own default
     started = time.perf_counter()
 
     if dataset is None:
         say(f"build: profile {profile} -> {out / 'dataset'}")
-        ds_dir = Path(build_dataset(out / "dataset", profile=profile, jobs=jobs or default_jobs(),
+        ds_dir = Path(build_dataset(out / "dataset", profile=profile, jobs=workers,
                                     progress=progress, objects=objects,
                                     extra_meshes=extra_meshes))
     else:
@@ -179,7 +180,7 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
         pass
 
     scores_csv = _human_scores(ds_dir, out, metrics_csv, subjects, oracle, noise, seed,
-                               jobs or default_jobs(), say)
+                               workers, say)
 
     weights = out / "weights" / "weights.json"
     heldout = weights.parent / HELDOUT_FILE
@@ -206,7 +207,7 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
         say(f"report: -> {report_dir}")
         report(ds_dir, report_dir, metrics_csv, scores_csv,
                weights.parent if weights.is_file() else None, n_boot=bootstrap, seed=seed,
-               progress=progress, allow_missing=allow_missing, jobs=jobs or default_jobs())
+               progress=progress, allow_missing=allow_missing, jobs=workers)
 
     steps.run("report", [index], inputs,
               {"bootstrap": bootstrap, "seed": seed, "allow_missing": allow_missing}, do_report)
@@ -221,7 +222,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--dataset", help="use this dataset folder instead of building one "
                         "(e.g. from import-official)")
     parser.add_argument("--out", help="output folder (default out/PROFILE)")
-    parser.add_argument("--jobs", type=int, help="worker processes for build and measure")
+    parser.add_argument("--jobs", type=int, help="worker processes for build, measure, scores "
+                        "and report (default: all cores)")
     parser.add_argument("--subjects", type=int, help="simulated subjects when there are no human "
                         "scores (quick: 4, default: 12)")
     parser.add_argument("--oracle", default="levels", help="latent quality of the simulated "
