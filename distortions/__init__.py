@@ -60,6 +60,8 @@ PARAMETERS: dict[str, dict[str, Param]] = {
     "poissonReconNoise": {
         "s": Param(float, "positive", "Poisson-disk samples per reference vertex"),
         "depth": Param(int, "positive", "screened Poisson octree depth"),
+        "cap": Param(float, "nonnegative",
+                     "at most cap × the reference's vertices, by decimation (0 = no cap)"),
     },
     "smoothness": {
         "iterations": Param(int, "nonnegative", "Taubin iterations (one λ and one μ step each)"),
@@ -118,7 +120,7 @@ def apply(
     if kind == "outlyingReconNoise":
         return outlying_spheres(mesh, p["n"], p["r"], p["subdivisions"], rng)
     if kind == "poissonReconNoise":
-        return poisson_reconstruction(mesh, p["s"], p["depth"], rng)
+        return poisson_reconstruction(mesh, p["s"], p["depth"], rng, p["cap"])
     if kind == "smoothness":
         return taubin(mesh, p["iterations"], p["lambda"], p["mu"])
     return unproportional_scaling(mesh, p["s_x"], p["s_z"])

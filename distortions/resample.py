@@ -10,12 +10,14 @@ from .sampling import poisson_disk_sample
 
 
 def poisson_reconstruction(
-    mesh: trimesh.Trimesh, s: float, depth: int, rng: np.random.Generator
+    mesh: trimesh.Trimesh, s: float, depth: int, rng: np.random.Generator, cap: float = 0.0
 ) -> trimesh.Trimesh:
     """Screened Poisson surface of round(s·N) Poisson-disk samples (N = vertex count).
 
     Each sample carries the normal of the face it lies on. pymeshlab runs single-threaded
     (``threads=1``), the only setting in which it is repeatable; unreferenced vertices are dropped.
+    ``cap > 0``: a surface of more than round(cap·N) vertices is then decimated to at most that
+    many (:func:`decimate_vertices`); 0 keeps the surface as reconstructed.
     """
     import pymeshlab  # heavy; only this distortion needs it
 
@@ -31,7 +33,11 @@ def poisson_reconstruction(
                          f"{len(mesh.vertices)} vertices) produced no surface; too few samples")
     result = new_mesh(out.vertex_matrix(), out.face_matrix())
     result.remove_unreferenced_vertices()
-    return new_mesh(result.vertices, result.faces)
+    result = new_mesh(result.vertices, result.faces)
+    limit = round_half_up(cap * len(mesh.vertices))
+    if cap > 0 and len(result.vertices) > limit:
+        result = decimate_vertices(result, limit)
+    return result
 
 
 def decimate(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:

@@ -167,46 +167,66 @@ def check_kind(operator: str, convention: str) -> None:
 
 
 def compute_spectrum(mesh, operator: str = "cotan", max_vertices: int | None = None,
-                     convention: str = "saucd") -> Spectrum:
-    """Spectrum of a mesh, computed without any cache: docs/saucd.md §4 (``convention="saucd"``) or the
-    authors' steps 1–6 in float64 (``"authors"``, see metrics.authors; their trimesh loading
-    merges duplicate vertices and drops unreferenced ones, so N may shrink)."""
+                     convention: str = "saucd", blocks=None) -> Spectrum:
+    """Spectrum of a mesh: docs/saucd.md §4 (``convention="saucd"``) or the authors' steps 1–6
+    in float64 (``"authors"``, see metrics.authors; their trimesh loading merges duplicate
+    vertices and drops unreferenced ones, so N may shrink).
+
+    ``blocks``: an optional store of solved connected blocks (``get(key)`` → (eigenvalues,
+    projections) or None, ``put(key, eigenvalues, projections)``; metrics.spectrum_cache keeps
+    one on disk) — a block seen before with the same matrix and coordinates is not solved again.
+    The result is bitwise the same with or without it."""
     check_kind(operator, convention)
     vertices, faces = mesh_arrays(mesh)
     check_size(len(vertices), max_vertices)
     mesh_faces = faces
+    reuse = operator == "topology"
     if convention == "saucd":
         faces, dropped = clean_faces(faces)
-        eigenvalues, projections = eigen_projections(
-            laplacian((vertices, faces), operator), vertices - vertices.mean(axis=0),
-            reuse=operator == "topology")
+        # u_kᵀ(X − x̄) = u_kᵀX − (u_kᵀ1)x̄ᵀ: the blocks see the raw coordinates, so a block keeps
+        # its solution when other components move the mean (a surface with floating spheres)
+        signal = np.column_stack([vertices, np.ones(len(vertices))])
+        eigenvalues, projections = eigen_projections(laplacian((vertices, faces), operator),
+                                                     signal, reuse, blocks)
+        projections = projections[:, :3] - projections[:, 3:] * vertices.mean(axis=0)
         amplitudes = eigenspace_amplitudes(eigenvalues, projections)
     else:
         vertices, loaded = authors.processed(vertices, faces)
         faces, dropped = authors.clean_faces(vertices, loaded)
         dropped += len(mesh_faces) - len(loaded)
         eigenvalues, amplitudes = _indefinite_spectrum(authors.laplacian(vertices, faces, operator),
-                                                       vertices, reuse=operator == "topology")
+                                                       vertices, reuse, blocks)
     areas = face_areas(vertices, faces)
     area_ratio = float(areas.min() / areas.mean()) if len(areas) and areas.mean() > 0 else 0.0
     return Spectrum(eigenvalues, amplitudes, Conditioning.of(dropped, area_ratio, eigenvalues),
                     convention)
 
 
-def _indefinite_spectrum(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
-                         ) -> tuple[np.ndarray, np.ndarray]:
+def _indefinite_spectrum(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False,
+                         blocks=None) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (ascending) and eigenspace amplitudes of any symmetric sparse matrix with the
-    exact PSD engine: it solves M = sI − matrix, s ≥ λ_max by Gershgorin (s = 0 for a negative
-    semidefinite Laplacian), so λ = s − μ; degenerate eigenspaces are grouped on μ, the spectrum
-    the solver saw."""
+    exact PSD engine: each connected block b is solved as M_b = s_b·I − block, s_b ≥ its λ_max
+    by Gershgorin (s_b = 0 for a negative semidefinite Laplacian), so λ = s_b − μ. Degenerate
+    eigenspaces are grouped on μ + s − s_b (s the largest s_b), the spectrum a solver of the
+    whole matrix shifted by s would see; for one block that is μ itself."""
     matrix = sp.csr_matrix(matrix)
-    diagonal = matrix.diagonal()
-    rows = np.asarray(abs(matrix).sum(axis=1)).ravel() - np.abs(diagonal) + diagonal
-    shift = max(float(rows.max()) if len(rows) else 0.0, 0.0)
-    shifted = (sp.identity(matrix.shape[0], format="csr") * shift - matrix).tocsr()
-    values, projections = eigen_projections(shifted, signal, reuse)
-    amplitudes = eigenspace_amplitudes(values, projections)
-    return (shift - values)[::-1], amplitudes[::-1]
+    parts = []
+    for idx in _components(matrix):
+        block = matrix[idx][:, idx] if idx is not None else matrix
+        diagonal = block.diagonal()
+        rows = np.asarray(abs(block).sum(axis=1)).ravel() - np.abs(diagonal) + diagonal
+        shift = max(float(rows.max()) if len(rows) else 0.0, 0.0)
+        shifted = (sp.identity(block.shape[0], format="csr") * shift - block).tocsr()
+        values, projections = _block_eigen_projections(
+            shifted, signal if idx is None else signal[idx], reuse, blocks)
+        parts.append((shift, values, projections))
+    top = max(shift for shift, _, _ in parts)
+    eigenvalues = np.concatenate([shift - values for shift, values, _ in parts])
+    seen = np.concatenate([values + (top - shift) for shift, values, _ in parts])
+    projections = np.concatenate([proj for _, _, proj in parts])
+    descending = np.argsort(-eigenvalues, kind="stable")     # ascending in what the solver saw
+    amplitudes = eigenspace_amplitudes(seen[descending], projections[descending])
+    return eigenvalues[descending][::-1].copy(), amplitudes[::-1].copy()
 
 
 def eigenspace_clusters(eigenvalues: np.ndarray) -> np.ndarray:
@@ -239,7 +259,7 @@ def eigenspace_amplitudes(eigenvalues: np.ndarray, projections: np.ndarray) -> n
     return np.sqrt(energy / size)[cluster]
 
 
-def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
+def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False, blocks=None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """All eigenvalues (ascending, negatives clipped to 0) of a symmetric sparse matrix and the
     projections UᵀS of the signal S (N, k) on its orthonormal eigenvectors U, shape (N, k).
@@ -248,49 +268,74 @@ def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = Fal
     with floating outlier spheres) is solved block by block: the eigenpairs of a block diagonal
     matrix are exactly those of its blocks, and the cost drops from N³ to Σ Nᵢ³.
 
-    ``reuse=True`` (topology operators, which depend on the faces only) keeps the tridiagonal
-    reduction of each block in memory (at most REUSE_ENTRIES and REUSE_BYTES in all, keyed by the
-    matrix content): a
-    later mesh with the same connectivity but other coordinates skips the O(N³) step, with
-    results bitwise equal to a fresh solve (the same LAPACK calls on the same numbers).
+    ``reuse=True`` (topology operators, which depend on the faces only) keeps the solution of
+    each block in memory (its reduction and tridiagonal eigenvectors, at most REUSE_ENTRIES and
+    REUSE_BYTES in all, keyed by the matrix content): a later mesh with the same connectivity
+    but other coordinates skips every O(N³) step, with results bitwise equal to a fresh solve.
+    ``blocks``: a store of solved blocks (see compute_spectrum).
     """
-    n_blocks, labels = csgraph.connected_components(matrix, directed=False)
-    if n_blocks == 1:
-        return _block_eigen_projections(matrix, signal, reuse=reuse)
-    order = np.argsort(labels, kind="stable")
-    starts = np.searchsorted(labels[order], np.arange(n_blocks + 1))
+    components = _components(matrix)
+    if components == [None]:
+        return _block_eigen_projections(matrix, signal, reuse, blocks)
     matrix = sp.csr_matrix(matrix)
-    parts = [_block_eigen_projections(matrix[idx][:, idx], signal[idx], reuse=reuse)
-             for idx in (order[a:b] for a, b in zip(starts[:-1], starts[1:]))]
+    parts = [_block_eigen_projections(matrix[idx][:, idx], signal[idx], reuse, blocks)
+             for idx in components]
     eigenvalues = np.concatenate([values for values, _ in parts])
     projections = np.concatenate([proj for _, proj in parts])
     ascending = np.argsort(eigenvalues, kind="stable")
     return eigenvalues[ascending], projections[ascending]
 
 
-def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False
-                              ) -> tuple[np.ndarray, np.ndarray]:
-    """eigen_projections of one connected block (dense LAPACK path)."""
-    n = matrix.shape[0]
+def _components(matrix: sp.spmatrix) -> list:
+    """Vertex indices of each connected block of a symmetric matrix, or [None] if it has one."""
+    n_blocks, labels = csgraph.connected_components(matrix, directed=False)
+    if n_blocks == 1:
+        return [None]
+    order = np.argsort(labels, kind="stable")
+    starts = np.searchsorted(labels[order], np.arange(n_blocks + 1))
+    return [order[a:b] for a, b in zip(starts[:-1], starts[1:])]
+
+
+def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = False,
+                             blocks=None) -> tuple[np.ndarray, np.ndarray]:
+    """eigen_projections of one connected block (dense LAPACK path), through ``blocks``."""
     signal = np.asfortranarray(signal, dtype=np.float64)
-    if n == 1:
-        return np.maximum(matrix.toarray()[0], 0.0), signal.copy()
-    key = _matrix_key(matrix) if reuse else None
-    reduction = _kept_reduction(key)
-    if reduction is None:
-        # symmetric, so the transposed view is Fortran-ordered; overwritten by the reflectors
-        reduction = _tridiagonalize(matrix.toarray().T)
-        if reuse:
-            _keep_reduction(key, reduction)
-    reflectors, tau, diagonal, offdiagonal = reduction
+    key = _block_key(matrix, signal, reuse) if blocks is not None else None
+    found = blocks.get(key) if key is not None else None
+    if found is not None:
+        return found
+    if matrix.shape[0] == 1:
+        eigenvalues, projections = np.maximum(matrix.toarray()[0], 0.0), signal.copy()
+    elif reuse:
+        eigenvalues, projections = _reused_projections(matrix, signal)
+    else:
+        eigenvalues, projections = _solve(matrix, signal)
+    if key is not None:
+        blocks.put(key, eigenvalues, projections)
+    return eigenvalues, projections
+
+
+def _solve(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues and UᵀS of one block without forming any N×N matrix besides the reduction."""
+    # symmetric, so the transposed view is Fortran-ordered; overwritten by the reflectors
+    reflectors, tau, diagonal, offdiagonal = _tridiagonalize(matrix.toarray().T)
     rotated = signal.copy(order="F")
     _ormtr_transpose(reflectors, tau, rotated)
-    del reflectors, reduction             # the N×N array is no longer needed (unless kept)
+    del reflectors                        # the N×N array is no longer needed
     try:
         eigenvalues, projections = _tridiagonal_projections(diagonal, offdiagonal, rotated)
     except np.linalg.LinAlgError:
         eigenvalues, projections = _tridiagonal_projections_mrrr(diagonal, offdiagonal, rotated)
     return np.maximum(eigenvalues, 0.0), projections
+
+
+def _block_key(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool) -> str:
+    """Hex SHA-256 of a block's matrix, signal and solver path (the two paths round differently)."""
+    digest = hashlib.sha256(b"solution\0" if reuse else b"projections\0")
+    digest.update(_matrix_key(matrix))
+    digest.update(np.array(signal.shape, dtype="<i8").tobytes())
+    digest.update(np.ascontiguousarray(signal, dtype="<f8").tobytes())
+    return digest.hexdigest()
 
 
 def _tridiagonalize(dense: np.ndarray):
@@ -307,34 +352,70 @@ def _tridiagonalize(dense: np.ndarray):
     return reflectors, tau, diagonal, offdiagonal
 
 
-REUSE_ENTRIES = 4     # tridiagonal reductions kept per process for eigen_projections(reuse=True)
+@dataclass
+class _Solution:
+    """A block's kept eigen-solution: A = Q T Qᵀ (Householder ``reflectors`` and ``tau`` of Q,
+    ``diagonal`` and ``offdiagonal`` of T) and T = Z Λ Zᵀ by ``dstevd`` (``vectors`` Z, None
+    while dropped to save memory: recomputed from T, the same numbers), so U = QZ."""
+
+    reflectors: np.ndarray
+    tau: np.ndarray
+    diagonal: np.ndarray
+    offdiagonal: np.ndarray
+    eigenvalues: np.ndarray | None = None
+    vectors: np.ndarray | None = None
+
+    def project(self, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(eigenvalues ascending and clipped at 0, UᵀS) for a Fortran (N, k) signal S."""
+        if self.vectors is None:
+            values, vectors, info = lapack.dstevd(self.diagonal, self.offdiagonal)
+            _check(info, "dstevd")
+            self.eigenvalues, self.vectors = np.maximum(values, 0.0), vectors
+        rotated = signal.copy(order="F")
+        _ormtr_transpose(self.reflectors, self.tau, rotated)
+        return self.eigenvalues.copy(), self.vectors.T @ rotated
+
+    @property
+    def nbytes(self) -> int:
+        arrays = (self.reflectors, self.tau, self.diagonal, self.offdiagonal, self.eigenvalues,
+                  self.vectors)
+        return sum(array.nbytes for array in arrays if array is not None)
+
+
+REUSE_ENTRIES = 8     # block solutions kept per process for eigen_projections(reuse=True)
 REUSE_BYTES = 1.5e9   # ... and their memory in all: two 9,000-vertex reductions, no 20,000 one
-_REDUCTIONS: OrderedDict = OrderedDict()
-_REDUCTIONS_LOCK = threading.Lock()
+_SOLUTIONS: OrderedDict = OrderedDict()
+_SOLUTIONS_LOCK = threading.Lock()
 
 
-def _kept_reduction(key: bytes | None):
-    """The kept reduction for ``key`` (now the most recently used), or None."""
-    with _REDUCTIONS_LOCK:
-        found = _REDUCTIONS.get(key) if key is not None else None
-        if found is not None:
-            _REDUCTIONS.move_to_end(key)
-        return found
+def _reused_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues and UᵀS from the kept solution of ``matrix``, solved and kept if absent."""
+    key = _matrix_key(matrix)
+    with _SOLUTIONS_LOCK:
+        solution = _SOLUTIONS.get(key)
+    if solution is None:
+        # symmetric, so the transposed view is Fortran-ordered; overwritten by the reflectors
+        solution = _Solution(*_tridiagonalize(matrix.toarray().T))
+    result = solution.project(signal)
+    _keep_solution(key, solution)         # most recently used, within the budget again
+    return result
 
 
-def _keep_reduction(key: bytes, reduction) -> None:
-    """Keep a reduction, dropping the least recently used beyond REUSE_ENTRIES or REUSE_BYTES
-    (a reduction larger than REUSE_BYTES is not kept)."""
-    with _REDUCTIONS_LOCK:
-        _REDUCTIONS[key] = reduction
-        while _REDUCTIONS and (len(_REDUCTIONS) > REUSE_ENTRIES
-                               or sum(_nbytes(r) for r in _REDUCTIONS.values()) > REUSE_BYTES):
-            _REDUCTIONS.popitem(last=False)
-
-
-def _nbytes(reduction) -> int:
-    """Memory of a kept reduction (reflectors, tau, diagonal, off-diagonal), in bytes."""
-    return sum(array.nbytes for array in reduction)
+def _keep_solution(key: bytes, solution: _Solution) -> None:
+    """Keep a solution within REUSE_ENTRIES and REUSE_BYTES: over the budget, the eigenvectors of
+    the least recently used go first, then whole solutions, oldest first (one larger than
+    REUSE_BYTES is not kept)."""
+    with _SOLUTIONS_LOCK:
+        _SOLUTIONS[key] = solution
+        _SOLUTIONS.move_to_end(key)
+        while len(_SOLUTIONS) > REUSE_ENTRIES:
+            _SOLUTIONS.popitem(last=False)
+        while _SOLUTIONS and sum(s.nbytes for s in _SOLUTIONS.values()) > REUSE_BYTES:
+            with_vectors = [s for s in _SOLUTIONS.values() if s.vectors is not None]
+            if with_vectors:
+                with_vectors[0].vectors = None
+            else:
+                _SOLUTIONS.popitem(last=False)
 
 
 def _matrix_key(matrix: sp.spmatrix) -> bytes:

@@ -25,7 +25,7 @@ from .spectrum import Conditioning, Spectrum, check_kind, check_size, compute_sp
 
 CACHE_ENV = "SHAPE_GRADING_CACHE"
 # Bump when the spectrum definition or engine changes in a way that alters stored values.
-CACHE_VERSION = "saucd-spectrum-v5"   # v5: eigenspaces relative to their size, conventions
+CACHE_VERSION = "saucd-spectrum-v6"   # v6: topology by kept solutions, blocks on their own
 _MEMORY_ENTRIES = 256
 _UNWRITABLE: set = set()   # cache folders already reported as unwritable
 log = logging.getLogger(__name__)
@@ -52,6 +52,7 @@ class SpectrumCache:
         self.misses = 0
         self.corrupt = 0
         self._memory: OrderedDict[str, Spectrum] = OrderedDict()
+        self.blocks = None if cache_dir is None else BlockStore(self.cache_dir / "blocks")
 
     def path_for(self, key: str) -> Path:
         return self.cache_dir / f"{key}.npz"
@@ -71,7 +72,8 @@ class SpectrumCache:
             self.hits += 1
         else:
             self.misses += 1
-            found = compute_spectrum((vertices, faces), operator, max_vertices, convention)
+            found = compute_spectrum((vertices, faces), operator, max_vertices, convention,
+                                     self.blocks)
             if self.cache_dir is not None:
                 self._store(key, found)
         self._remember(key, found)
@@ -102,29 +104,73 @@ class SpectrumCache:
                         Conditioning.of(faces_dropped, min_face_area_ratio, eigenvalues), convention)
 
     def _store(self, key: str, value: Spectrum) -> None:
-        """Write the entry atomically: a temporary file in the same folder, then rename."""
-        path = self.path_for(key)
-        temporary = path.parent / f".{key}.{secrets.token_hex(8)}.tmp"
+        c = value.conditioning
+        _write_npz(self.path_for(key), {
+            "eigenvalues": value.eigenvalues, "amplitudes": value.amplitudes,
+            "faces_dropped": c.faces_dropped, "min_face_area_ratio": c.min_face_area_ratio})
+
+
+class BlockStore:
+    """Solved connected blocks of spectra (metrics.spectrum.compute_spectrum's ``blocks``), one
+    ``{folder}/{key}.npz`` each with ``eigenvalues`` (N) and ``projections`` (N, k): a block
+    met again — the reference surface inside a mesh that adds floating spheres to it — is read,
+    not solved. The key (sha256 of the version tag and the block's matrix, coordinates and
+    solver path) is given by the engine; an unreadable entry is solved again and replaced."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+
+    def _path(self, key: str) -> Path:
+        return self.folder / f"{_block_digest(key)}.npz"
+
+    def get(self, key: str):
+        path = self._path(key)
+        if not path.exists():
+            return None
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
-        except OSError as exc:  # a cache that cannot be written (full disk): compute without it
-            _warn_unwritable(path.parent, exc)
-            return
-        try:
-            with os.fdopen(handle, "wb") as stream:
-                c = value.conditioning
-                np.savez(stream, eigenvalues=value.eigenvalues, amplitudes=value.amplitudes,
-                         faces_dropped=c.faces_dropped, min_face_area_ratio=c.min_face_area_ratio)
+            with np.load(path, allow_pickle=False) as stored:
+                eigenvalues = np.array(stored["eigenvalues"], dtype=np.float64)
+                projections = np.asfortranarray(stored["projections"], dtype=np.float64)
+            if (eigenvalues.ndim != 1 or projections.shape[:1] != eigenvalues.shape
+                    or not (np.isfinite(eigenvalues).all() and np.isfinite(projections).all())):
+                return None
+        except Exception:  # noqa: BLE001 - any unreadable file is solved again
+            return None
+        return eigenvalues, projections
+
+    def put(self, key: str, eigenvalues: np.ndarray, projections: np.ndarray) -> None:
+        # no fsync: a torn entry fails to load and is solved again
+        _write_npz(self._path(key), {"eigenvalues": eigenvalues, "projections": projections},
+                   durable=False)
+
+
+def _block_digest(key: str) -> str:
+    return hashlib.sha256(f"{CACHE_VERSION}\0{key}".encode()).hexdigest()
+
+
+def _write_npz(path: Path, arrays: dict, durable: bool = True) -> None:
+    """Write arrays to ``path`` atomically (a temporary file in the same folder, then rename),
+    with fsync first when ``durable``; a folder that cannot be written is logged and skipped."""
+    temporary = path.parent / f".{path.stem}.{secrets.token_hex(8)}.tmp"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
+    except OSError as exc:  # a cache that cannot be written (full disk): compute without it
+        _warn_unwritable(path.parent, exc)
+        return
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            np.savez(stream, **arrays)
+            if durable:
                 stream.flush()
                 os.fsync(stream.fileno())
-            os.replace(temporary, path)
-        except OSError as exc:
-            temporary.unlink(missing_ok=True)
-            _warn_unwritable(path.parent, exc)
-        except BaseException:
-            temporary.unlink(missing_ok=True)
-            raise
+        os.replace(temporary, path)
+    except OSError as exc:
+        temporary.unlink(missing_ok=True)
+        _warn_unwritable(path.parent, exc)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
 
 
 def _warn_unwritable(folder: Path, exc: OSError) -> None:

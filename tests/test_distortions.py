@@ -208,6 +208,28 @@ def test_poisson_reconstruction_is_closed_and_near_reference(bunny3000, level):
     assert _mean_surface_distance(out, bunny3000) < 0.04 * mesh_scale(bunny3000)
 
 
+def test_poisson_cap_decimates_to_the_reference_size(bunny3000):
+    """cap = 1: a reconstruction with more vertices than the reference is decimated to at most
+    as many, and stays near the uncapped surface; a reconstruction below the cap is unchanged."""
+    small = bunny3000                  # 1502 vertices; depth 6 reconstructs it with 2771
+    p = dict(params("poissonReconNoise", 1), cap=0)
+    free = distortions.apply(small, "poissonReconNoise", 1, 2, p)
+    capped = distortions.apply(small, "poissonReconNoise", 1, 2, dict(p, cap=1))
+    assert len(free.vertices) > len(small.vertices) >= len(capped.vertices) > 0.9 * len(small.vertices)
+    assert capped.is_watertight
+    # the decimation moves the surface by a tenth of what the distortion moved it (0.03 % of A
+    # against 0.3 %), point-to-surface distances
+    assert _to_surface(capped, free) < 0.2 * _to_surface(free, small)
+    loose = distortions.apply(small, "poissonReconNoise", 1, 2, dict(p, cap=10))
+    assert np.array_equal(loose.vertices, free.vertices) and np.array_equal(loose.faces, free.faces)
+
+
+def _to_surface(a, b, count=3000):
+    """Mean distance from area-uniform samples of ``a`` to the surface of ``b``."""
+    points = trimesh.sample.sample_surface(a, count, seed=1)[0]
+    return np.abs(trimesh.proximity.signed_distance(b, points)).mean()
+
+
 def test_poisson_disk_sampler_exact_count_and_spread(bunny3000):
     rng = np.random.default_rng(0)
     points, faces = poisson_disk_sample(bunny3000, 500, rng)
@@ -262,7 +284,7 @@ def test_apply_rejects_bad_calls(tiny_mesh):
 
 def test_poisson_with_too_few_samples_says_so():
     with pytest.raises(ValueError, match="too few samples"):
-        distortions.apply(trimesh.creation.icosphere(1), "poissonReconNoise", 4, 0, {"s": 0.2, "depth": 6})
+        distortions.apply(trimesh.creation.icosphere(1), "poissonReconNoise", 4, 0, {"s": 0.2, "depth": 6, "cap": 0})
 
 
 def test_distortions_is_a_pure_library():

@@ -95,8 +95,8 @@ def test_components_are_solved_block_by_block(monkeypatch):
     sizes = []
     solve = engine._block_eigen_projections
     monkeypatch.setattr(engine, "_block_eigen_projections",
-                        lambda matrix, signal, **kw: sizes.append(matrix.shape[0])
-                        or solve(matrix, signal, **kw))
+                        lambda matrix, *args: sizes.append(matrix.shape[0])
+                        or solve(matrix, *args))
     mesh = with_floating_spheres()
     spec = spectrum(mesh)
     assert sorted(sizes) == sorted([42] * 4 + [len(mesh.vertices) - 4 * 42])
@@ -244,40 +244,88 @@ def test_eigenspace_clusters_are_relative_to_their_own_size():
 
 
 @pytest.mark.parametrize("convention", ["saucd", "authors"])
-def test_topology_reduction_is_reused_for_a_shared_connectivity(monkeypatch, convention):
+def test_topology_solution_is_reused_for_a_shared_connectivity(monkeypatch, convention):
     """Same faces, other coordinates: the second topology spectrum skips the tridiagonal
-    reduction and is bitwise what a fresh solve gives; other operators are never kept."""
-    engine._REDUCTIONS.clear()
-    calls = []
-    reduce = engine._tridiagonalize
-    monkeypatch.setattr(engine, "_tridiagonalize", lambda dense: calls.append(1) or reduce(dense))
+    reduction and the tridiagonal eigenvectors and is bitwise what a fresh solve gives; other
+    operators are never kept."""
+    engine._SOLUTIONS.clear()
+    reductions, vectors = [], []
+    reduce, stevd = engine._tridiagonalize, engine.lapack.dstevd
+    monkeypatch.setattr(engine, "_tridiagonalize", lambda dense: reductions.append(1) or reduce(dense))
+    monkeypatch.setattr(engine.lapack, "dstevd", lambda *a: vectors.append(1) or stevd(*a))
     mesh = bunny(300)
     moved = trimesh.Trimesh(mesh.vertices + 0.01 * np.random.default_rng(0).standard_normal(
         mesh.vertices.shape), mesh.faces, process=False)
     first = engine.compute_spectrum(mesh, "topology", convention=convention)
     second = engine.compute_spectrum(moved, "topology", convention=convention)
-    assert len(calls) == 1
-    engine._REDUCTIONS.clear()
+    assert len(reductions) == len(vectors) == 1
+    engine._SOLUTIONS.clear()
     fresh = engine.compute_spectrum(moved, "topology", convention=convention)
-    assert len(calls) == 2
+    assert len(reductions) == len(vectors) == 2
     assert np.array_equal(second.eigenvalues, fresh.eigenvalues)
     assert np.array_equal(second.amplitudes, fresh.amplitudes)
     assert np.array_equal(first.eigenvalues, second.eigenvalues)
     assert not np.array_equal(first.amplitudes, second.amplitudes)
     engine.compute_spectrum(moved, "cotan", convention=convention)
-    assert len(engine._REDUCTIONS) == 1
+    assert len(engine._SOLUTIONS) == 1
 
 
-def test_kept_reductions_stay_within_their_memory_budget(monkeypatch):
-    """Reductions beyond REUSE_BYTES in all are dropped, oldest first; one larger than the
-    budget is not kept at all (a 20,000-vertex reduction is 3.2 GB)."""
-    engine._REDUCTIONS.clear()
-    block = (np.zeros((100, 100)), np.zeros(99), np.zeros(100), np.zeros(99))
-    size = engine._nbytes(block)
-    monkeypatch.setattr(engine, "REUSE_BYTES", 2.5 * size)
-    for key in (b"a", b"b", b"c"):
-        engine._keep_reduction(key, block)
-    assert list(engine._REDUCTIONS) == [b"b", b"c"]
-    monkeypatch.setattr(engine, "REUSE_BYTES", 0.5 * size)
-    engine._keep_reduction(b"d", block)
-    assert not engine._REDUCTIONS
+def test_kept_solutions_stay_within_their_memory_budget(monkeypatch):
+    """Over REUSE_BYTES, the eigenvectors of the oldest solutions are dropped first (and
+    recomputed to the same numbers when needed), then whole solutions, oldest first; one larger
+    than the budget is not kept at all (a 20,000-vertex solution is 6.4 GB)."""
+    engine._SOLUTIONS.clear()
+    matrices = [engine.laplacian(bunny(n), "topology") for n in (200, 300, 400)]
+    signals = [np.asfortranarray(np.ones((m.shape[0], 2))) for m in matrices]
+    first = [engine._reused_projections(m, s) for m, s in zip(matrices, signals)]
+    solutions = list(engine._SOLUTIONS.values())
+    assert all(s.vectors is not None for s in solutions)
+    without = sum(s.nbytes - s.vectors.nbytes for s in solutions)
+    monkeypatch.setattr(engine, "REUSE_BYTES", without + solutions[-1].vectors.nbytes)
+    engine._reused_projections(matrices[-1], signals[-1])
+    assert [s.vectors is None for s in engine._SOLUTIONS.values()] == [True, True, False]
+    again = engine._reused_projections(matrices[0], signals[0])       # recomputed, the same
+    assert all(np.array_equal(a, b) for a, b in zip(again, first[0]))
+    monkeypatch.setattr(engine, "REUSE_BYTES", 1.0)
+    engine._reused_projections(matrices[1], signals[1])
+    assert not engine._SOLUTIONS
+    monkeypatch.setattr(engine, "REUSE_ENTRIES", 2)
+    monkeypatch.setattr(engine, "REUSE_BYTES", 1e12)
+    for m, s in zip(matrices, signals):
+        engine._reused_projections(m, s)
+    assert len(engine._SOLUTIONS) == 2
+    engine._SOLUTIONS.clear()
+
+
+@pytest.mark.parametrize("operator, convention", [("cotan", "saucd"), ("cotan", "authors"),
+                                                  ("topology", "saucd"), ("topology", "authors")])
+def test_a_block_met_again_is_read_from_the_cache_not_solved(tmp_path, monkeypatch, operator,
+                                                             convention):
+    """The reference surface inside an outlier mesh (the reference plus floating spheres) is
+    read from the spectrum cache's block store after the reference's own spectrum: the mean the
+    spheres move and the authors' Gershgorin shift do not change that block. The result is
+    bitwise the same as a solve without any cache."""
+    from metrics.spectrum_cache import SpectrumCache
+
+    engine._SOLUTIONS.clear()
+    reference = bunny(300)
+    sphere = trimesh.creation.icosphere(subdivisions=1, radius=0.02).apply_translation([0.3, 1, 0])
+    outliers = trimesh.Trimesh(np.vstack([reference.vertices, sphere.vertices]),
+                               np.vstack([reference.faces, sphere.faces + len(reference.vertices)]),
+                               process=False)
+    cache = SpectrumCache(tmp_path)
+    cache.get_or_compute(reference, operator, convention=convention)
+    engine._SOLUTIONS.clear()
+    sizes = []
+    reduce = engine._tridiagonalize
+    monkeypatch.setattr(engine, "_tridiagonalize",
+                        lambda dense: sizes.append(len(dense)) or reduce(dense))
+    cached = cache.get_or_compute(outliers, operator, convention=convention)
+    assert sizes == [len(sphere.vertices)]          # only the sphere was solved
+    engine._SOLUTIONS.clear()
+    fresh = engine.compute_spectrum(outliers, operator, convention=convention)
+    assert np.array_equal(cached.eigenvalues, fresh.eigenvalues)
+    assert np.array_equal(cached.amplitudes, fresh.amplitudes)
+    if convention == "saucd":     # and it is the exact spectrum (the authors' has its own tests)
+        total = np.linalg.norm(outliers.vertices - outliers.vertices.mean(axis=0))
+        assert_same_spectrum(fresh, *dense_spectrum(outliers, operator), total)

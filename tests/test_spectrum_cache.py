@@ -19,7 +19,8 @@ def mesh():
 
 
 def entries(folder):
-    return sorted(p.name for p in folder.iterdir())
+    """The spectrum entries (files) of a cache folder; solved blocks live in its blocks/."""
+    return sorted(p.name for p in folder.iterdir() if p.is_file())
 
 
 def test_miss_then_hit_on_disk_and_in_memory(tmp_path, mesh):
@@ -28,6 +29,7 @@ def test_miss_then_hit_on_disk_and_in_memory(tmp_path, mesh):
     again = cache.get_or_compute(mesh, "cotan")
     assert (cache.misses, cache.hits, cache.corrupt) == (1, 1, 0) and again is first
     (entry,) = entries(tmp_path)                       # no temporary files left behind
+    assert len(entries(tmp_path / "blocks")) == 1      # the mesh's one block, solved
     assert entry == spectrum_key(mesh.vertices, mesh.faces, "cotan") + ".npz"
     fresh = SpectrumCache(tmp_path)                    # a new process would read the disk entry
     from_disk = fresh.get_or_compute(mesh, "cotan")
@@ -38,7 +40,7 @@ def test_miss_then_hit_on_disk_and_in_memory(tmp_path, mesh):
 
 def test_entry_holds_only_eigenvalues_amplitudes_and_conditioning(tmp_path, mesh):
     computed = SpectrumCache(tmp_path).get_or_compute(mesh, "cotan")
-    (entry,) = tmp_path.iterdir()
+    (entry,) = [p for p in tmp_path.iterdir() if p.is_file()]
     with np.load(entry) as stored:
         assert sorted(stored.files) == ["amplitudes", "eigenvalues", "faces_dropped",
                                         "min_face_area_ratio"]
@@ -94,7 +96,7 @@ def corrupt_missing_array(path):
                                     corrupt_bad_values, corrupt_missing_array])
 def test_corrupt_entry_is_recomputed_and_replaced(tmp_path, mesh, damage):
     good = SpectrumCache(tmp_path).get_or_compute(mesh, "cotan")
-    (entry,) = tmp_path.iterdir()
+    (entry,) = [p for p in tmp_path.iterdir() if p.is_file()]
     damage(entry)
     cache = SpectrumCache(tmp_path)
     healed = cache.get_or_compute(mesh, "cotan")

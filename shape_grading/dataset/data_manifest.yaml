@@ -49,12 +49,12 @@ kinds:
       2: {n: 30, r: 0.004, subdivisions: 1}
       3: {n: 40, r: 0.006, subdivisions: 1}
       4: {n: 80, r: 0.008, subdivisions: 1}
-  poissonReconNoise:            # screened Poisson surface of round(s·N) Poisson-disk samples
-    levels:
-      1: {s: 0.9, depth: 6}
-      2: {s: 0.5, depth: 6}
-      3: {s: 0.2, depth: 6}
-      4: {s: 0.05, depth: 6}
+  poissonReconNoise:            # screened Poisson surface of round(s·N) Poisson-disk samples;
+    levels:                     # cap > 0: then decimated to at most cap·N vertices (0: as is)
+      1: {s: 0.9, depth: 6, cap: 0}
+      2: {s: 0.5, depth: 6, cap: 0}
+      3: {s: 0.2, depth: 6, cap: 0}
+      4: {s: 0.05, depth: 6, cap: 0}
   smoothness:                   # Taubin λ/μ smoothing, umbrella weights
     levels:
       1: {iterations: 5, lambda: 0.5, mu: -0.53}
@@ -104,6 +104,12 @@ profiles:
             2: {faces: 1300}
             3: {faces: 670}
             4: {faces: 330}
+        poissonReconNoise:      # depth 6 gives up to 4200 vertices whatever the reference's size:
+          levels:               # decimated to at most the reference's ~2000 (docs/performance.md)
+            1: {cap: 1}
+            2: {cap: 1}
+            3: {cap: 1}
+            4: {cap: 1}
   paper:                        # the authors' scale (~9000 vertices per mesh); not run by tests
     objects: [airplane, bunny, cow, bone]
     overrides:
