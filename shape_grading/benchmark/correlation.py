@@ -251,6 +251,7 @@ class Benchmark:
         self.objects = list(dict.fromkeys(list(table["object"]) + list(human_scores["object"])))
         self.cells = self._cells(table, human_scores)
         self._boot_cache: dict = {}
+        self._paired_cache: dict = {}
 
     def _directions(self, given):
         return metric_directions(self.metrics, given)
@@ -381,19 +382,31 @@ class Benchmark:
         for obj in self.objects:
             ca, cb = self.cells[a, obj], self.cells[b, obj]
             shared, ia, ib = np.intersect1d(ca.keys, cb.keys, return_indices=True)
-            xa, xb, y = ca.x[ia], cb.x[ib], ca.y[ia]
             if ca.undefined or cb.undefined or shared.size < MIN_MESHES:
                 raise ValueError(f"paired test {a} vs {b}: not comparable on object {obj!r}")
-            f = _ROWS[criterion]
-            obs = f(xa[None], y[None])[0], f(xb[None], y[None])[0]
-            observed.append(np.nan_to_num(obs[0]) - np.nan_to_num(obs[1]))
-            idx = _resample_indices(self.seed, obj, shared.size, self.n_boot)
-            diffs.append(np.nan_to_num(f(xa[idx], y[idx])) - np.nan_to_num(f(xb[idx], y[idx])))
+            (obs_a, boot_a), (obs_b, boot_b) = (self._paired_side(m, obj, shared, i, criterion)
+                                                for m, i in ((a, ia), (b, ib)))
+            observed.append(obs_a - obs_b)
+            diffs.append(boot_a - boot_b)
         diff = np.mean(diffs, axis=0)
         lo, hi = np.percentile(diff, [2.5, 97.5])
         return {"a": a, "b": b, "criterion": criterion, "diff": float(np.mean(observed)),
                 "ci_low": float(lo), "ci_high": float(hi),
                 "p_value": float((1 + np.sum(diff <= 0)) / (1 + self.n_boot))}
+
+    def _paired_side(self, metric: str, obj: str, shared: np.ndarray, index: np.ndarray,
+                     criterion: str) -> tuple[float, np.ndarray]:
+        """One metric's side of a paired test on one object: the criterion on the ``shared``
+        meshes (at ``index`` in its cell) and on each resample of them, n/a counted as 0.
+        Computed once per (metric, object, meshes) and reused by every pair it is in."""
+        key = (metric, obj, criterion, shared.tobytes())
+        if key not in self._paired_cache:
+            cell, f = self.cells[metric, obj], _ROWS[criterion]
+            x, y = cell.x[index], cell.y[index]
+            idx = _resample_indices(self.seed, obj, shared.size, self.n_boot)
+            self._paired_cache[key] = (float(np.nan_to_num(f(x[None], y[None])[0])),
+                                       np.nan_to_num(f(x[idx], y[idx])))
+        return self._paired_cache[key]
 
     def kind_breakdown(self) -> pd.DataFrame:
         """(metric, kind, criterion, value, n_objects, n_na): within-kind correlations, averaged."""
