@@ -61,5 +61,7 @@ def test_the_atomic_writer_and_the_spectrum_cache_follow_the_umask(tmp_path, tin
         os.umask(previous)
     modes = _modes(tmp_path)
     assert modes.pop("a.txt") == 0o640
-    (entry, mode), = modes.items()  # the one cache entry, no temporary file left
-    assert entry.startswith("cache/") and entry.endswith(".npz") and mode == 0o640
+    # the one spectrum entry and the one solved block, no temporary file left
+    assert sorted(name.count("/") for name in modes) == [1, 2]
+    for entry, mode in modes.items():
+        assert entry.startswith("cache/") and entry.endswith(".npz") and mode == 0o640
