@@ -19,7 +19,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 matplotlib.rcParams["svg.hashsalt"] = "shape-grading"  # deterministic element ids
+matplotlib.rcParams["svg.fonttype"] = "none"  # text stays text in the SVG (editable, 4x faster)
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import AutoLocator, LogLocator, MaxNLocator, NullLocator  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
@@ -35,11 +37,24 @@ _COLORS = plt.get_cmap("tab10").colors
 def save(fig, path, dpi: int = 100) -> None:
     """Write ``fig`` to ``path`` (PNG) and beside it as SVG, atomically; close it."""
     path = Path(path)
+    _lean_ticks(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi)
     with atomic_path(path.with_suffix(".svg")) as tmp:
         fig.savefig(tmp, format="svg", dpi=dpi, metadata={"Date": None})
     plt.close(fig)
+
+
+def _lean_ticks(fig) -> None:
+    """At most 4 intervals on automatically ticked linear axes and no minor ticks on log axes:
+    laying out ticks is most of the drawing time of the many-panel figures. Axes with ticks of
+    their own (names, a heat map's cells) are left as they are."""
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if type(axis.get_major_locator()) is AutoLocator:
+                axis.set_major_locator(MaxNLocator(4, steps=[1, 2, 2.5, 5, 10]))
+            if isinstance(axis.get_minor_locator(), LogLocator):
+                axis.set_minor_locator(NullLocator())
 
 
 def _kind_colors(kinds) -> dict:
