@@ -138,6 +138,12 @@ profiles:
             2: {n: 6}
             3: {n: 8}
             4: {n: 16}
+        poissonReconNoise:      # depth 6 gives ~2000 vertices: decimated to the reference's ~400
+          levels:
+            1: {cap: 1}
+            2: {cap: 1}
+            3: {cap: 1}
+            4: {cap: 1}
     measure:                    # cheaper settings for tests and CI (defaults: 30000 samples,
       samples: 3000             # 12 views of 256 px, a 128-cell IoU grid)
       render_ssim: {views: 6, image_size: 128}
