@@ -1,23 +1,32 @@
 """Exact mesh spectrum for SAUCD (docs/saucd.md §4): all eigenvalues and the amplitudes F_k = ‖u_kᵀX‖₂.
 
-Only the three projections u_kᵀX per eigenvector are needed, never the N×N eigenvectors, so the
-engine avoids forming them (all steps are LAPACK, every eigenpair is exact to round-off):
+Only the projections u_kᵀX per eigenvector are needed, never the N×N eigenvectors U, so the
+engine avoids forming them (all steps are LAPACK, every eigenpair is exact to round-off). Each
+connected block of the matrix (a mesh component) is solved on its own:
 
-1. ``dsytrd``: Householder reduction L = Q T Qᵀ in place in one dense N×N array (O(N³), the only
-   cubic step — the same one ``scipy.linalg.eigh(..., eigvals_only=True)`` performs).
-2. ``dormtr``: Y = QᵀX, applying the reflectors to the 3 coordinate columns (O(N²)).
-3. The dense array is released; T + sI = B Bᵀ by ``dpttrf`` (B lower bidiagonal, s a tiny shift
-   making the positive semidefinite T definite), then ``dbdsqr`` computes B = W Σ Pᵀ and
-   overwrites Y with WᵀY by carrying only those 3 columns through its rotations (O(N²) time,
-   O(N) memory). The eigenvalues are λ_k = σ_k² − s and the projections u_kᵀX = (WᵀY)_k.
-   Should ``dpttrf``/``dbdsqr`` fail, the tridiagonal eigenvectors come from ``dstemr`` instead.
+1. ``dsytrd``: Householder reduction L = Q T Qᵀ in place in one dense N×N array (O(N³), the
+   step ``scipy.linalg.eigh(..., eigvals_only=True)`` spends most of its time in).
+2. ``dormtr``: Y = QᵀS for the signal S (the coordinates, plus a column of ones in the paper's
+   convention so that centring can follow the projection), O(N²·k).
+3. Cotan operators: the dense array is released; T + sI = B Bᵀ by ``dpttrf`` (B lower
+   bidiagonal, s a tiny shift making the positive semidefinite T definite), then ``dbdsqr``
+   computes B = W Σ Pᵀ and overwrites Y with WᵀY by carrying only those columns through its
+   rotations (O(N²) time, O(N) memory); λ_k = σ_k² − s, u_kᵀS = (WᵀY)_k. Should
+   ``dpttrf``/``dbdsqr`` fail, the tridiagonal eigenvectors come from ``dstemr`` instead.
+   Topology operators (they depend on the faces only, and 16 of an object's 28 meshes share
+   its reference's): T = Z Λ Zᵀ by ``dstevd`` and u_kᵀS = (ZᵀY)_k; the reflectors and Z are
+   kept (up to REUSE_ENTRIES solutions, REUSE_BYTES in all), so a later mesh with the same
+   connectivity costs two O(N²) products. Kept or fresh, the numbers are the same to the bit.
+
+A store of solved blocks (``blocks``, kept on disk by metrics.spectrum_cache) returns a block
+seen before with the same matrix and signal — the reference inside a mesh that adds floating
+spheres to it — without solving it again.
 
 ``dormtr`` and ``dbdsqr`` are not wrapped by ``scipy.linalg.lapack``; they are called through
 the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
-Peak memory: one dense N×N float64 array plus O(N) (the dstemr fallback forms an N×N matrix of
-tridiagonal eigenvectors, but only after the dense array is released); topology operators keep
-up to REUSE_ENTRIES reductions (N×N each), at most REUSE_BYTES in all, for meshes that share a
-connectivity.
+Peak memory: one dense N×N float64 array plus O(N) for a cotan spectrum (the dstemr fallback
+forms an N×N matrix of tridiagonal eigenvectors, but only after the dense array is released);
+two N×N arrays per kept topology solution.
 """
 
 from __future__ import annotations
@@ -383,7 +392,7 @@ class _Solution:
 
 
 REUSE_ENTRIES = 8     # block solutions kept per process for eigen_projections(reuse=True)
-REUSE_BYTES = 1.5e9   # ... and their memory in all: two 9,000-vertex reductions, no 20,000 one
+REUSE_BYTES = 1.5e9   # ... and their memory in all (at 9,000 vertices: two, without their Z)
 _SOLUTIONS: OrderedDict = OrderedDict()
 _SOLUTIONS_LOCK = threading.Lock()
 
