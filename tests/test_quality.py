@@ -19,9 +19,13 @@ from metrics.spectrum import MAX_VERTICES_ENV
 
 
 def _manifest(tmp_path, objects: dict) -> str:
-    """A copy of the repository manifest whose only profile ``t`` builds ``objects``."""
+    """A copy of the repository manifest whose only profile ``t`` builds ``objects``, with the
+    Poisson reconstructions at depth 4 (these tests are about the references; depth 6 would
+    be half of their time)."""
     doc = yaml.safe_load(default_manifest_path().read_text())
     doc["objects"] = objects
+    for level in doc["kinds"]["poissonReconNoise"]["levels"].values():
+        level["depth"] = 4
     doc["profiles"] = {"t": {"objects": list(objects)}}
     path = tmp_path / "m.yaml"
     path.write_text(yaml.safe_dump(doc))
