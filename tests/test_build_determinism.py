@@ -35,9 +35,6 @@ def _start(threads: int) -> subprocess.Popen:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="known: the remesher once gave another bunny in one of two "
-                   "side-by-side builds (docs/dataset-quality.md, 'Same dataset every time'); "
-                   "cause not found")
 def test_default_references_do_not_depend_on_threads_or_load():
     burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:

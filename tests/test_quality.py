@@ -1,6 +1,10 @@
 """Reference preparation and mesh quality: remesh step, quality record, gates, own meshes."""
 import collections
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +20,8 @@ from shape_grading.dataset.quality import GATES, QualityError, failed_gates, mes
 from shape_grading.dataset.remesh import remesh
 from metrics.laplacian import laplacian
 from metrics.spectrum import MAX_VERTICES_ENV
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _manifest(tmp_path, objects: dict) -> str:
@@ -139,6 +145,42 @@ def test_remesh_lands_within_three_percent_and_is_deterministic():
         assert np.array_equal(mesh.vertices, again.vertices) and np.array_equal(mesh.faces, again.faces)
         q = mesh_quality(mesh)
         assert q["closed"] and q["edge_manifold"] and q["components"] == 1 and q["min_angle_deg"] > 10
+
+
+# One remeshing of the bone (one pass, ~300 vertices) in a new process: its sha256, then, after
+# a call of the remesher with other settings in that process, the sha256 of the same remeshing.
+_REMESH_TWICE = """
+import hashlib, math
+import numpy as np, pymeshlab
+from shape_grading.dataset.manifest import pymeshlab_samples
+from shape_grading.dataset.remesh import remesh_once
+from shape_grading.meshio import load_mesh
+bone = load_mesh(pymeshlab_samples() / "bone.ply")
+length = math.sqrt(2 * bone.area / (math.sqrt(3) * 300))
+def digest():
+    m = remesh_once(bone, length, 90.0, 1)
+    return hashlib.sha256(m.vertices.tobytes() + m.faces.astype("<i4").tobytes()).hexdigest()
+first = digest()
+ms = pymeshlab.MeshSet()
+ms.add_mesh(pymeshlab.Mesh(np.asarray(bone.vertices), np.asarray(bone.faces, np.int32)))
+ms.meshing_isotropic_explicit_remeshing(iterations=2, featuredeg=30.0, checksurfdist=False,
+                                        smoothflag=False, targetlen=pymeshlab.PureValue(length))
+print(first, digest())
+"""
+
+
+def test_remesh_does_not_depend_on_pymeshlabs_remembered_or_uninitialised_settings():
+    """pymeshlab fills an omitted remesher setting with its last value in the process and, before
+    the first call, the surface-distance check with whatever the heap held. glibc's
+    MALLOC_PERTURB_ sets those bytes: 255 fills new blocks with zeros, 1 with 0xfe."""
+    def run(perturb: int) -> list[str]:
+        env = {**os.environ, "MALLOC_PERTURB_": str(perturb), "OMP_NUM_THREADS": "1"}
+        done = subprocess.run([sys.executable, "-c", _REMESH_TWICE], env=env, cwd=ROOT,
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return done.stdout.split()
+    zeros, ones = run(255), run(1)
+    assert len(zeros) == 2 and zeros == ones and len(set(zeros)) == 1
 
 
 @pytest.mark.slow

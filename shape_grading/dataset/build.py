@@ -12,8 +12,9 @@ Quality (:mod:`shape_grading.dataset.quality`): every reference is prepared (opt
 refused build leaves no folder; every mesh's quality record goes into ``dataset.json``.
 A remeshed reference is prepared in a new process of its own with one BLAS/OpenMP thread
 (:func:`shape_grading.executors.fresh_processes`), whatever ``jobs``, the caller's thread
-settings or what the calling process did before: pymeshlab's remesher then always starts from
-the same state (docs/dataset-quality.md, "Same dataset every time").
+settings or what the calling process did before; the remesher is given every one of its settings,
+since pymeshlab would fill an omitted one from its state (docs/dataset-quality.md, "Same dataset
+every time").
 
 Resuming: each output carries a recipe key (sha256 of its inputs: parameters, reference hash,
 seed, software versions). Finished outputs are journaled in ``OUT/.build-journal.json`` as they

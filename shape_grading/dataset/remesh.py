@@ -7,6 +7,11 @@ log ℓ) until the count is within ``STOP`` of the target, at most ``MAX_STEPS``
 closest result must lie within ``TOLERANCE`` or the object is refused. Every step is a pure
 function of the input mesh and the parameters, so rebuilds are byte-identical.
 
+Every parameter of the remesher is passed explicitly. pymeshlab fills an omitted one with the
+value the filter last ran with in this process (its plugin remembers it), and before the first
+call the surface-distance check (``checksurfdist``) is read from memory the plugin never
+initialised: the heap's leftover bytes decide whether the check runs, and so the mesh.
+
 Each remeshing: split non-manifold (pinch) vertices, displacing the copies by ``PINCH_SHIFT`` of
 the way to their fan's centroid (a no-op on a manifold mesh; undisplaced copies would be merged
 again by the remesher); ``passes`` rounds of remeshing (a second pass straightens the slivers the
@@ -27,6 +32,8 @@ STOP = 0.01        # the search stops once the count is this close
 MAX_STEPS = 8
 PINCH_SHIFT = 0.05
 ITERATIONS = 10    # remeshing iterations per pass (pymeshlab's default)
+SURFACE_DISTANCE = 1.0  # % of the bounding-box diagonal a local operation may move the surface
+                        # (pymeshlab's default)
 
 
 def remesh_once(mesh: trimesh.Trimesh, edge_length: float, feature_angle: float,
@@ -39,8 +46,11 @@ def remesh_once(mesh: trimesh.Trimesh, edge_length: float, feature_angle: float,
                                np.asarray(mesh.faces, dtype=np.int32)))
     ms.meshing_repair_non_manifold_vertices(vertdispratio=PINCH_SHIFT)
     for _ in range(passes):
-        ms.meshing_isotropic_explicit_remeshing(iterations=ITERATIONS, featuredeg=feature_angle,
-                                                targetlen=pymeshlab.PureValue(edge_length))
+        ms.meshing_isotropic_explicit_remeshing(
+            iterations=ITERATIONS, adaptive=False, selectedonly=False,
+            targetlen=pymeshlab.PureValue(edge_length), featuredeg=feature_angle,
+            checksurfdist=True, maxsurfdist=pymeshlab.PercentageValue(SURFACE_DISTANCE),
+            splitflag=True, collapseflag=True, swapflag=True, smoothflag=True, reprojectflag=True)
     ms.meshing_remove_duplicate_faces()
     ms.meshing_remove_null_faces()
     ms.meshing_remove_unreferenced_vertices()
