@@ -135,7 +135,7 @@ def test_run_prefers_a_judgment_database_then_the_datasets_human_scores(tmp_path
     (dataset / "human" / "human_scores.json").write_text('{"observers": "human"}')
     messages = []
     index = run("quick", dataset=dataset, out=out, progress=False, say=messages.append,
-                bootstrap=20)
+                bootstrap=20, jobs=1)
     assert any(m.startswith("measure: up to date") for m in messages)
     assert any(m.startswith("scores: the dataset's own") for m in messages)
     md = (index.parent / "tables" / "srocc.md").read_text()
@@ -144,12 +144,13 @@ def test_run_prefers_a_judgment_database_then_the_datasets_human_scores(tmp_path
     simulate(dataset, out / "judgments.sqlite", 2, noise=0.2, seed=9)
     messages.clear()
     index = run("quick", dataset=dataset, out=out, progress=False, say=messages.append,
-                bootstrap=20)
+                bootstrap=20, jobs=1)
     assert any(m.startswith("scores: from the judgment database") for m in messages)
     md = (index.parent / "tables" / "srocc.md").read_text()
     assert md.splitlines()[0] == "## SROCC — simulated observers (2 subjects)"
     messages.clear()
-    run("quick", dataset=dataset, out=out, progress=False, say=messages.append, bootstrap=20)
+    run("quick", dataset=dataset, out=out, progress=False, say=messages.append, bootstrap=20,
+        jobs=1)
     assert not any("from the judgment database" in m for m in messages)  # unchanged: reused
     assert {m.split(":")[0] for m in messages if "up to date" in m} == {
         "measure", "train-weights", "report"}
