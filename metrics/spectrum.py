@@ -20,7 +20,7 @@ connected block of the matrix (a mesh component) is solved on its own:
 
 A store of solved blocks (``blocks``, kept on disk by metrics.spectrum_cache) returns a block
 seen before with the same matrix and signal — the reference inside a mesh that adds floating
-spheres to it — without solving it again.
+spheres to it — without solving it again (blocks of STORED_BLOCK_VERTICES or more).
 
 ``dormtr`` and ``dbdsqr`` are not wrapped by ``scipy.linalg.lapack``; they are called through
 the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
@@ -309,7 +309,8 @@ def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: boo
                              blocks=None) -> tuple[np.ndarray, np.ndarray]:
     """eigen_projections of one connected block (dense LAPACK path), through ``blocks``."""
     signal = np.asfortranarray(signal, dtype=np.float64)
-    key = _block_key(matrix, signal, reuse) if blocks is not None else None
+    stored = blocks is not None and matrix.shape[0] >= STORED_BLOCK_VERTICES
+    key = _block_key(matrix, signal, reuse) if stored else None
     found = blocks.get(key) if key is not None else None
     if found is not None:
         return found
@@ -322,6 +323,11 @@ def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: boo
     if key is not None:
         blocks.put(key, eigenvalues, projections)
     return eigenvalues, projections
+
+
+# Blocks smaller than this are not put in (or looked up in) a block store: they solve in well
+# under a millisecond, faster than a file is read (an outlier sphere has 42 vertices).
+STORED_BLOCK_VERTICES = 100
 
 
 def _solve(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

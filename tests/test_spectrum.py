@@ -329,3 +329,14 @@ def test_a_block_met_again_is_read_from_the_cache_not_solved(tmp_path, monkeypat
     if convention == "saucd":     # and it is the exact spectrum (the authors' has its own tests)
         total = np.linalg.norm(outliers.vertices - outliers.vertices.mean(axis=0))
         assert_same_spectrum(fresh, *dense_spectrum(outliers, operator), total)
+
+
+def test_small_blocks_are_solved_not_stored(tmp_path):
+    """A floating sphere (42 vertices) is cheaper to solve than to read: only blocks of
+    STORED_BLOCK_VERTICES or more reach the block store."""
+    from metrics.spectrum_cache import SpectrumCache
+
+    mesh = with_floating_spheres()            # a 300-vertex bunny and four 42-vertex spheres
+    SpectrumCache(tmp_path).get_or_compute(mesh, "cotan")
+    assert len(list((tmp_path / "blocks").iterdir())) == 1
+    assert 42 < engine.STORED_BLOCK_VERTICES <= 300
