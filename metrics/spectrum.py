@@ -310,14 +310,15 @@ def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: boo
     """eigen_projections of one connected block (dense LAPACK path), through ``blocks``."""
     signal = np.asfortranarray(signal, dtype=np.float64)
     stored = blocks is not None and matrix.shape[0] >= STORED_BLOCK_VERTICES
-    key = _block_key(matrix, signal, reuse) if stored else None
+    matrix_key = _matrix_key(matrix) if stored or reuse else None
+    key = _block_key(matrix_key, signal, reuse) if stored else None
     found = blocks.get(key) if key is not None else None
     if found is not None:
         return found
     if matrix.shape[0] == 1:
         eigenvalues, projections = np.maximum(matrix.toarray()[0], 0.0), signal.copy()
     elif reuse:
-        eigenvalues, projections = _reused_projections(matrix, signal)
+        eigenvalues, projections = _reused_projections(matrix, matrix_key, signal)
     else:
         eigenvalues, projections = _solve(matrix, signal)
     if key is not None:
@@ -332,8 +333,7 @@ STORED_BLOCK_VERTICES = 100
 
 def _solve(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues and UᵀS of one block without forming any N×N matrix besides the reduction."""
-    # symmetric, so the transposed view is Fortran-ordered; overwritten by the reflectors
-    reflectors, tau, diagonal, offdiagonal = _tridiagonalize(matrix.toarray().T)
+    reflectors, tau, diagonal, offdiagonal = _tridiagonalize(matrix)
     rotated = signal.copy(order="F")
     _ormtr_transpose(reflectors, tau, rotated)
     del reflectors                        # the N×N array is no longer needed
@@ -344,20 +344,22 @@ def _solve(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndar
     return np.maximum(eigenvalues, 0.0), projections
 
 
-def _block_key(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool) -> str:
-    """Hex SHA-256 of a block's matrix, signal and solver path (the two paths round differently)."""
+def _block_key(matrix_key: bytes, signal: np.ndarray, reuse: bool) -> str:
+    """Hex SHA-256 of a block's matrix (its _matrix_key), signal and solver path (the two paths
+    round differently)."""
     digest = hashlib.sha256(b"solution\0" if reuse else b"projections\0")
-    digest.update(_matrix_key(matrix))
+    digest.update(matrix_key)
     digest.update(np.array(signal.shape, dtype="<i8").tobytes())
     digest.update(np.ascontiguousarray(signal, dtype="<f8").tobytes())
     return digest.hexdigest()
 
 
-def _tridiagonalize(dense: np.ndarray):
-    """Reduce the Fortran-ordered symmetric ``dense`` (overwritten) to tridiagonal T = QᵀAQ.
+def _tridiagonalize(matrix: sp.spmatrix):
+    """Reduce the symmetric sparse ``matrix``, made one dense array, to tridiagonal T = QᵀAQ.
 
     Returns (Householder reflectors of Q, their tau, diagonal of T, off-diagonal of T).
     """
+    dense = matrix.toarray().T   # symmetric: the transposed view is Fortran-ordered, overwritten
     n = dense.shape[0]
     lwork, info = lapack.dsytrd_lwork(n, lower=1)
     _check(info, "dsytrd_lwork")
@@ -403,14 +405,14 @@ _SOLUTIONS: OrderedDict = OrderedDict()
 _SOLUTIONS_LOCK = threading.Lock()
 
 
-def _reused_projections(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues and UᵀS from the kept solution of ``matrix``, solved and kept if absent."""
-    key = _matrix_key(matrix)
+def _reused_projections(matrix: sp.spmatrix, key: bytes, signal: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues and UᵀS from the kept solution of ``matrix`` (``key``: its _matrix_key),
+    solved and kept if absent."""
     with _SOLUTIONS_LOCK:
         solution = _SOLUTIONS.get(key)
     if solution is None:
-        # symmetric, so the transposed view is Fortran-ordered; overwritten by the reflectors
-        solution = _Solution(*_tridiagonalize(matrix.toarray().T))
+        solution = _Solution(*_tridiagonalize(matrix))
     result = solution.project(signal)
     _keep_solution(key, solution)         # most recently used, within the budget again
     return result

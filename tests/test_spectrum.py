@@ -251,7 +251,8 @@ def test_topology_solution_is_reused_for_a_shared_connectivity(monkeypatch, conv
     engine._SOLUTIONS.clear()
     reductions, vectors = [], []
     reduce, stevd = engine._tridiagonalize, engine.lapack.dstevd
-    monkeypatch.setattr(engine, "_tridiagonalize", lambda dense: reductions.append(1) or reduce(dense))
+    monkeypatch.setattr(engine, "_tridiagonalize",
+                        lambda matrix: reductions.append(1) or reduce(matrix))
     monkeypatch.setattr(engine.lapack, "dstevd", lambda *a: vectors.append(1) or stevd(*a))
     mesh = bunny(300)
     moved = trimesh.Trimesh(mesh.vertices + 0.01 * np.random.default_rng(0).standard_normal(
@@ -277,22 +278,25 @@ def test_kept_solutions_stay_within_their_memory_budget(monkeypatch):
     engine._SOLUTIONS.clear()
     matrices = [engine.laplacian(bunny(n), "topology") for n in (200, 300, 400)]
     signals = [np.asfortranarray(np.ones((m.shape[0], 2))) for m in matrices]
-    first = [engine._reused_projections(m, s) for m, s in zip(matrices, signals)]
+    def reused(matrix, signal):
+        return engine._reused_projections(matrix, engine._matrix_key(matrix), signal)
+
+    first = [reused(m, s) for m, s in zip(matrices, signals)]
     solutions = list(engine._SOLUTIONS.values())
     assert all(s.vectors is not None for s in solutions)
     without = sum(s.nbytes - s.vectors.nbytes for s in solutions)
     monkeypatch.setattr(engine, "REUSE_BYTES", without + solutions[-1].vectors.nbytes)
-    engine._reused_projections(matrices[-1], signals[-1])
+    reused(matrices[-1], signals[-1])
     assert [s.vectors is None for s in engine._SOLUTIONS.values()] == [True, True, False]
-    again = engine._reused_projections(matrices[0], signals[0])       # recomputed, the same
+    again = reused(matrices[0], signals[0])       # recomputed, the same
     assert all(np.array_equal(a, b) for a, b in zip(again, first[0]))
     monkeypatch.setattr(engine, "REUSE_BYTES", 1.0)
-    engine._reused_projections(matrices[1], signals[1])
+    reused(matrices[1], signals[1])
     assert not engine._SOLUTIONS
     monkeypatch.setattr(engine, "REUSE_ENTRIES", 2)
     monkeypatch.setattr(engine, "REUSE_BYTES", 1e12)
     for m, s in zip(matrices, signals):
-        engine._reused_projections(m, s)
+        reused(m, s)
     assert len(engine._SOLUTIONS) == 2
     engine._SOLUTIONS.clear()
 
@@ -319,7 +323,7 @@ def test_a_block_met_again_is_read_from_the_cache_not_solved(tmp_path, monkeypat
     sizes = []
     reduce = engine._tridiagonalize
     monkeypatch.setattr(engine, "_tridiagonalize",
-                        lambda dense: sizes.append(len(dense)) or reduce(dense))
+                        lambda matrix: sizes.append(matrix.shape[0]) or reduce(matrix))
     cached = cache.get_or_compute(outliers, operator, convention=convention)
     assert sizes == [len(sphere.vertices)]          # only the sphere was solved
     engine._SOLUTIONS.clear()
