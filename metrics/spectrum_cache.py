@@ -87,21 +87,18 @@ class SpectrumCache:
 
     def _load(self, key: str, n_vertices: int, convention: str) -> Spectrum | None:
         """The stored spectrum, or None if absent; a bad entry counts as corrupt."""
-        path = self.path_for(key)
-        if not path.exists():
-            return None
         try:
-            with np.load(path, allow_pickle=False) as stored:
-                eigenvalues = np.array(stored["eigenvalues"], dtype=np.float64)
-                amplitudes = np.array(stored["amplitudes"], dtype=np.float64)
-                faces_dropped = int(stored["faces_dropped"])
-                min_face_area_ratio = float(stored["min_face_area_ratio"])
+            stored = _read_npz(self.path_for(key), _ENTRY_ARRAYS)
+            if stored is None:
+                return None
+            eigenvalues, amplitudes = stored["eigenvalues"], stored["amplitudes"]
             _validate(eigenvalues, amplitudes, n_vertices, convention)
         except Exception:  # noqa: BLE001 - any unreadable or inconsistent file is recomputed
             self.corrupt += 1
             return None
-        return Spectrum(eigenvalues, amplitudes,
-                        Conditioning.of(faces_dropped, min_face_area_ratio, eigenvalues), convention)
+        conditioning = Conditioning.of(int(stored["faces_dropped"]),
+                                       float(stored["min_face_area_ratio"]), eigenvalues)
+        return Spectrum(eigenvalues, amplitudes, conditioning, convention)
 
     def _store(self, key: str, value: Spectrum) -> None:
         c = value.conditioning
@@ -124,17 +121,15 @@ class BlockStore:
         return self.folder / f"{_block_digest(key)}.npz"
 
     def get(self, key: str):
-        path = self._path(key)
-        if not path.exists():
-            return None
         try:
-            with np.load(path, allow_pickle=False) as stored:
-                eigenvalues = np.array(stored["eigenvalues"], dtype=np.float64)
-                projections = np.asfortranarray(stored["projections"], dtype=np.float64)
-            if (eigenvalues.ndim != 1 or projections.shape[:1] != eigenvalues.shape
-                    or not (np.isfinite(eigenvalues).all() and np.isfinite(projections).all())):
-                return None
+            stored = _read_npz(self._path(key), ("eigenvalues", "projections"))
         except Exception:  # noqa: BLE001 - any unreadable file is solved again
+            return None
+        if stored is None:
+            return None
+        eigenvalues, projections = stored["eigenvalues"], np.asfortranarray(stored["projections"])
+        if (eigenvalues.ndim != 1 or projections.shape[:1] != eigenvalues.shape
+                or not (np.isfinite(eigenvalues).all() and np.isfinite(projections).all())):
             return None
         return eigenvalues, projections
 
@@ -146,6 +141,18 @@ class BlockStore:
 
 def _block_digest(key: str) -> str:
     return hashlib.sha256(f"{CACHE_VERSION}\0{key}".encode()).hexdigest()
+
+
+_ENTRY_ARRAYS = ("eigenvalues", "amplitudes", "faces_dropped", "min_face_area_ratio")
+
+
+def _read_npz(path: Path, names) -> dict | None:
+    """The float64 arrays ``names`` of the entry at ``path``, or None if there is none; raises
+    on an unreadable file or a missing array (the twin of :func:`_write_npz`)."""
+    if not path.exists():
+        return None
+    with np.load(path, allow_pickle=False) as stored:
+        return {name: np.array(stored[name], dtype=np.float64) for name in names}
 
 
 def _write_npz(path: Path, arrays: dict, durable: bool = True) -> None:
