@@ -8,25 +8,22 @@ connected block of the matrix (a mesh component) is solved on its own:
    step ``scipy.linalg.eigh(..., eigvals_only=True)`` spends most of its time in).
 2. ``dormtr``: Y = QᵀS for the signal S (the coordinates, plus a column of ones in the paper's
    convention so that centring can follow the projection), O(N²·k).
-3. Cotan operators: the dense array is released; T + sI = B Bᵀ by ``dpttrf`` (B lower
-   bidiagonal, s a tiny shift making the positive semidefinite T definite), then ``dbdsqr``
-   computes B = W Σ Pᵀ and overwrites Y with WᵀY by carrying only those columns through its
-   rotations (O(N²) time, O(N) memory); λ_k = σ_k² − s, u_kᵀS = (WᵀY)_k. Should
-   ``dpttrf``/``dbdsqr`` fail, the tridiagonal eigenvectors come from ``dstemr`` instead.
+3. T = Z Λ Zᵀ by implicit QL (metrics.tridiagonal), which turns Y into ZᵀY by carrying only
+   those k columns through its rotations: O(N²) time, O(N·k) memory; u_kᵀS = (ZᵀY)_k. Should it
+   not converge, Z comes from ``dstemr`` instead.
    Topology operators (they depend on the faces only, and 16 of an object's 28 meshes share
-   its reference's): T = Z Λ Zᵀ by ``dstevd`` and u_kᵀS = (ZᵀY)_k; the reflectors and Z are
-   kept (up to REUSE_ENTRIES solutions, REUSE_BYTES in all), so a later mesh with the same
-   connectivity costs two O(N²) products. Kept or fresh, the numbers are the same to the bit.
+   its reference's): the reflectors and T are kept (up to REUSE_ENTRIES solutions, REUSE_BYTES
+   in all), so a later mesh with the same connectivity skips step 1. Kept or fresh, the numbers
+   are the same to the bit (the same steps 2 and 3 run on the same arrays).
 
 A store of solved blocks (``blocks``, kept on disk by metrics.spectrum_cache) returns a block
 seen before with the same matrix and signal — the reference inside a mesh that adds floating
 spheres to it — without solving it again (blocks of STORED_BLOCK_VERTICES or more).
 
-``dormtr`` and ``dbdsqr`` are not wrapped by ``scipy.linalg.lapack``; they are called through
-the function pointers that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
-Peak memory: one dense N×N float64 array plus O(N) for a cotan spectrum (the dstemr fallback
-forms an N×N matrix of tridiagonal eigenvectors, but only after the dense array is released);
-two N×N arrays per kept topology solution.
+``dormtr`` is not wrapped by ``scipy.linalg.lapack``; it is called through the function pointer
+that ``scipy.linalg.cython_lapack`` exports (the mechanism numba uses).
+Peak memory: one dense N×N float64 array plus O(N) per spectrum (the dstemr fallback forms an
+N×N matrix of tridiagonal eigenvectors besides), and one N×N array per kept topology solution.
 """
 
 from __future__ import annotations
@@ -54,20 +51,16 @@ MAX_VERTICES_ENV = "SHAPE_GRADING_MAX_VERTICES"
 # Measured wall time of spectrum() divided by N³ (N = 4000 bunny, one busy core): see
 # benchmarks/bench_spectrum.py. Used only for the estimate in the MeshTooLarge message.
 SECONDS_PER_CUBED_VERTEX = 1.3e-10
-# Relative shift making T + sI numerically definite for the Cholesky factorization; eigenvalue
-# errors stay O(eps·‖T‖) and a smaller shift keeps the small eigenvectors sharper.
-_CHOLESKY_SHIFT = 1e-9
 # Neighbouring eigenvalues count as one degenerate eigenspace when their gap is at most
 # max(DEGENERATE_ABSOLUTE·max λ, DEGENERATE_RELATIVE·λ) (eigenspace_clusters). Measured with this
 # engine (docs/saucd-conventions.md): exact multiplicities of symmetric meshes (icospheres of 642
-# and 2562 vertices, a subdivided cube, congruent floating spheres; any vertex order) split by at
-# most 232·ε·λ relative to their own size, and by at most 1.2·ε·max λ in the null space; distinct
-# eigenvalues of real meshes are ≥ 13·ε·max λ apart even on the default bone, whose one sliver face
-# makes max λ = 8.2e12 (its smallest gap, 0.023, is resolved: the amplitudes there do not move
-# when the vertices are renumbered).
+# and 2562 vertices, a subdivided cube, congruent floating spheres; both operators, both
+# conventions, three vertex orders) split by at most 3876·ε·λ relative to their own size, and by
+# at most 0.97·ε·max λ in the null space; distinct eigenvalues of the default dataset's 116
+# meshes are at least 2.3e7·ε·λ and 1.5e3·ε·max λ apart.
 _EPS = float(np.finfo(np.float64).eps)
-DEGENERATE_RELATIVE = 4096 * _EPS      # ≈ 9.1e-13, 17× the largest relative split measured
-DEGENERATE_ABSOLUTE = 8 * _EPS         # ≈ 1.8e-15, 6× the largest null-space split measured
+DEGENERATE_RELATIVE = 65536 * _EPS     # ≈ 1.5e-11, 17× the largest relative split measured
+DEGENERATE_ABSOLUTE = 8 * _EPS         # ≈ 1.8e-15, 8× the largest null-space split measured
 
 
 # Conditioning warnings (docs/saucd-conventions.md): a face this much smaller than the mean face, or a largest
@@ -278,9 +271,9 @@ def eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: bool = Fal
     matrix are exactly those of its blocks, and the cost drops from N³ to Σ Nᵢ³.
 
     ``reuse=True`` (topology operators, which depend on the faces only) keeps the solution of
-    each block in memory (its reduction and tridiagonal eigenvectors, at most REUSE_ENTRIES and
-    REUSE_BYTES in all, keyed by the matrix content): a later mesh with the same connectivity
-    but other coordinates skips every O(N³) step, with results bitwise equal to a fresh solve.
+    each block in memory (its reduction, at most REUSE_ENTRIES and REUSE_BYTES in all, keyed by
+    the matrix content): a later mesh with the same connectivity but other coordinates skips the
+    O(N³) step, with results bitwise equal to a fresh solve.
     ``blocks``: a store of solved blocks (see compute_spectrum).
     """
     components = _components(matrix)
@@ -311,7 +304,7 @@ def _block_eigen_projections(matrix: sp.spmatrix, signal: np.ndarray, reuse: boo
     signal = np.asfortranarray(signal, dtype=np.float64)
     stored = blocks is not None and matrix.shape[0] >= STORED_BLOCK_VERTICES
     matrix_key = _matrix_key(matrix) if stored or reuse else None
-    key = _block_key(matrix_key, signal, reuse) if stored else None
+    key = _block_key(matrix_key, signal) if stored else None
     found = blocks.get(key) if key is not None else None
     if found is not None:
         return found
@@ -333,21 +326,12 @@ STORED_BLOCK_VERTICES = 100
 
 def _solve(matrix: sp.spmatrix, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues and UᵀS of one block without forming any N×N matrix besides the reduction."""
-    reflectors, tau, diagonal, offdiagonal = _tridiagonalize(matrix)
-    rotated = signal.copy(order="F")
-    _ormtr_transpose(reflectors, tau, rotated)
-    del reflectors                        # the N×N array is no longer needed
-    try:
-        eigenvalues, projections = _tridiagonal_projections(diagonal, offdiagonal, rotated)
-    except np.linalg.LinAlgError:
-        eigenvalues, projections = _tridiagonal_projections_mrrr(diagonal, offdiagonal, rotated)
-    return np.maximum(eigenvalues, 0.0), projections
+    return _Solution(*_tridiagonalize(matrix)).project(signal)
 
 
-def _block_key(matrix_key: bytes, signal: np.ndarray, reuse: bool) -> str:
-    """Hex SHA-256 of a block's matrix (its _matrix_key), signal and solver path (the two paths
-    round differently)."""
-    digest = hashlib.sha256(b"solution\0" if reuse else b"projections\0")
+def _block_key(matrix_key: bytes, signal: np.ndarray) -> str:
+    """Hex SHA-256 of a block's matrix (its _matrix_key) and signal."""
+    digest = hashlib.sha256(b"projections\0")
     digest.update(matrix_key)
     digest.update(np.array(signal.shape, dtype="<i8").tobytes())
     digest.update(np.ascontiguousarray(signal, dtype="<f8").tobytes())
@@ -371,36 +355,34 @@ def _tridiagonalize(matrix: sp.spmatrix):
 
 @dataclass
 class _Solution:
-    """A block's kept eigen-solution: A = Q T Qᵀ (Householder ``reflectors`` and ``tau`` of Q,
-    ``diagonal`` and ``offdiagonal`` of T) and T = Z Λ Zᵀ by ``dstevd`` (``vectors`` Z, None
-    while dropped to save memory: recomputed from T, the same numbers), so U = QZ."""
+    """A block's reduction A = Q T Qᵀ: Householder ``reflectors`` and ``tau`` of Q, ``diagonal``
+    and ``offdiagonal`` of T; U = QZ with T = Z Λ Zᵀ."""
 
     reflectors: np.ndarray
     tau: np.ndarray
     diagonal: np.ndarray
     offdiagonal: np.ndarray
-    eigenvalues: np.ndarray | None = None
-    vectors: np.ndarray | None = None
 
     def project(self, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(eigenvalues ascending and clipped at 0, UᵀS) for a Fortran (N, k) signal S."""
-        if self.vectors is None:
-            values, vectors, info = lapack.dstevd(self.diagonal, self.offdiagonal)
-            _check(info, "dstevd")
-            self.eigenvalues, self.vectors = np.maximum(values, 0.0), vectors
         rotated = signal.copy(order="F")
         _ormtr_transpose(self.reflectors, self.tau, rotated)
-        return self.eigenvalues.copy(), self.vectors.T @ rotated
+        try:
+            eigenvalues, projections = _tridiagonal_projections(self.diagonal, self.offdiagonal,
+                                                                rotated)
+        except np.linalg.LinAlgError:
+            eigenvalues, projections = _tridiagonal_projections_mrrr(
+                self.diagonal, self.offdiagonal, rotated)
+        return np.maximum(eigenvalues, 0.0), projections
 
     @property
     def nbytes(self) -> int:
-        arrays = (self.reflectors, self.tau, self.diagonal, self.offdiagonal, self.eigenvalues,
-                  self.vectors)
-        return sum(array.nbytes for array in arrays if array is not None)
+        return sum(array.nbytes for array in (self.reflectors, self.tau, self.diagonal,
+                                              self.offdiagonal))
 
 
 REUSE_ENTRIES = 8     # block solutions kept per process for eigen_projections(reuse=True)
-REUSE_BYTES = 1.5e9   # ... and their memory in all (at 9,000 vertices: two, without their Z)
+REUSE_BYTES = 1.5e9   # ... and their memory in all (at 9,000 vertices: two)
 _SOLUTIONS: OrderedDict = OrderedDict()
 _SOLUTIONS_LOCK = threading.Lock()
 
@@ -419,20 +401,14 @@ def _reused_projections(matrix: sp.spmatrix, key: bytes, signal: np.ndarray
 
 
 def _keep_solution(key: bytes, solution: _Solution) -> None:
-    """Keep a solution within REUSE_ENTRIES and REUSE_BYTES: over the budget, the eigenvectors of
-    the least recently used go first, then whole solutions, oldest first (one larger than
-    REUSE_BYTES is not kept)."""
+    """Keep a solution within REUSE_ENTRIES and REUSE_BYTES, dropping the least recently used
+    first (one larger than REUSE_BYTES is not kept)."""
     with _SOLUTIONS_LOCK:
         _SOLUTIONS[key] = solution
         _SOLUTIONS.move_to_end(key)
-        while len(_SOLUTIONS) > REUSE_ENTRIES:
+        while _SOLUTIONS and (len(_SOLUTIONS) > REUSE_ENTRIES or
+                              sum(s.nbytes for s in _SOLUTIONS.values()) > REUSE_BYTES):
             _SOLUTIONS.popitem(last=False)
-        while _SOLUTIONS and sum(s.nbytes for s in _SOLUTIONS.values()) > REUSE_BYTES:
-            with_vectors = [s for s in _SOLUTIONS.values() if s.vectors is not None]
-            if with_vectors:
-                with_vectors[0].vectors = None
-            else:
-                _SOLUTIONS.popitem(last=False)
 
 
 def _matrix_key(matrix: sp.spmatrix) -> bytes:
@@ -447,20 +423,11 @@ def _matrix_key(matrix: sp.spmatrix) -> bytes:
 
 
 def _tridiagonal_projections(diagonal, offdiagonal, rotated):
-    """Eigenvalues (ascending) of the PSD tridiagonal T and ZᵀY (Z its eigenvectors), via
-    T + sI = BBᵀ (``dpttrf``) and the bidiagonal SVD of B (``dbdsqr`` carrying Y along)."""
-    shift = _CHOLESKY_SHIFT * (np.abs(diagonal).max() + 2 * np.abs(offdiagonal).max())
-    pivots, multipliers, info = lapack.dpttrf(diagonal + shift, offdiagonal)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"dpttrf failed (info={info})")
-    bidiagonal = np.sqrt(pivots)
-    subdiagonal = np.append(multipliers * bidiagonal[:-1], 0.0)
-    projections = rotated.copy(order="F")
-    info = _bdsqr_lower(bidiagonal, subdiagonal, projections)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"dbdsqr failed (info={info})")
-    # Singular values come out descending; reverse to ascending eigenvalues.
-    return (bidiagonal**2 - shift)[::-1].copy(), projections[::-1].copy()
+    """Eigenvalues (ascending) of the tridiagonal T and ZᵀY (Z its eigenvectors) by implicit QL."""
+    # Imported here: numba's import costs 0.25 s, which commands that compute no spectrum skip.
+    from .tridiagonal import ql_projections
+
+    return ql_projections(diagonal, offdiagonal, rotated)
 
 
 def _tridiagonal_projections_mrrr(diagonal, offdiagonal, rotated):
@@ -479,7 +446,7 @@ def _check(info: int, routine: str) -> None:
         raise np.linalg.LinAlgError(f"LAPACK {routine} failed (info={info})")
 
 
-# --- LAPACK routines without scipy.linalg.lapack wrappers, via scipy.linalg.cython_lapack ----
+# --- dormtr, which scipy.linalg.lapack does not wrap, via scipy.linalg.cython_lapack ----------
 
 _INT_P = ctypes.POINTER(ctypes.c_int)
 _PTR = ctypes.c_void_p
@@ -520,19 +487,3 @@ def _ormtr_transpose(reflectors: np.ndarray, tau: np.ndarray, c: np.ndarray) -> 
     work = np.empty(max(int(query[0]), 1))
     dormtr(*args, _data(work), _int(len(work)), ctypes.byref(info))
     _check(info.value, "dormtr")
-
-
-def _bdsqr_lower(diagonal: np.ndarray, subdiagonal: np.ndarray, c: np.ndarray) -> int:
-    """SVD B = W Σ Pᵀ of the lower bidiagonal B (``dbdsqr``): ``diagonal`` ← σ descending,
-    C ← WᵀC (C Fortran, N×k); no singular vectors are formed. Returns LAPACK's info."""
-    dbdsqr = _cython_lapack("dbdsqr", _CHAR, _INT_P, _INT_P, _INT_P, _INT_P, _PTR, _PTR, _PTR,
-                            _INT_P, _PTR, _INT_P, _PTR, _INT_P, _PTR, _INT_P)
-    n, k = c.shape
-    assert c.flags.f_contiguous and len(diagonal) == n and len(subdiagonal) == n
-    unused = np.zeros(1)
-    work = np.empty(4 * n)
-    info = ctypes.c_int(0)
-    dbdsqr(b"L", _int(n), _int(0), _int(0), _int(k), _data(diagonal), _data(subdiagonal),
-           _data(unused), _int(1), _data(unused), _int(1), _data(c), _int(n), _data(work),
-           ctypes.byref(info))
-    return info.value

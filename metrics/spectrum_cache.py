@@ -25,7 +25,7 @@ from .spectrum import Conditioning, Spectrum, check_kind, check_size, compute_sp
 
 CACHE_ENV = "SHAPE_GRADING_CACHE"
 # Bump when the spectrum definition or engine changes in a way that alters stored values.
-CACHE_VERSION = "saucd-spectrum-v6"   # v6: topology by kept solutions, blocks on their own
+CACHE_VERSION = "saucd-spectrum-v7"   # v7: tridiagonal eigenproblem by implicit QL (metrics.tridiagonal)
 _MEMORY_ENTRIES = 256
 _UNWRITABLE: set = set()   # cache folders already reported as unwritable
 log = logging.getLogger(__name__)

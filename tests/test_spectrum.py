@@ -246,23 +246,21 @@ def test_eigenspace_clusters_are_relative_to_their_own_size():
 @pytest.mark.parametrize("convention", ["saucd", "authors"])
 def test_topology_solution_is_reused_for_a_shared_connectivity(monkeypatch, convention):
     """Same faces, other coordinates: the second topology spectrum skips the tridiagonal
-    reduction and the tridiagonal eigenvectors and is bitwise what a fresh solve gives; other
-    operators are never kept."""
+    reduction and is bitwise what a fresh solve gives; other operators are never kept."""
     engine._SOLUTIONS.clear()
-    reductions, vectors = [], []
-    reduce, stevd = engine._tridiagonalize, engine.lapack.dstevd
+    reductions = []
+    reduce = engine._tridiagonalize
     monkeypatch.setattr(engine, "_tridiagonalize",
                         lambda matrix: reductions.append(1) or reduce(matrix))
-    monkeypatch.setattr(engine.lapack, "dstevd", lambda *a: vectors.append(1) or stevd(*a))
     mesh = bunny(300)
     moved = trimesh.Trimesh(mesh.vertices + 0.01 * np.random.default_rng(0).standard_normal(
         mesh.vertices.shape), mesh.faces, process=False)
     first = engine.compute_spectrum(mesh, "topology", convention=convention)
     second = engine.compute_spectrum(moved, "topology", convention=convention)
-    assert len(reductions) == len(vectors) == 1
+    assert len(reductions) == 1
     engine._SOLUTIONS.clear()
     fresh = engine.compute_spectrum(moved, "topology", convention=convention)
-    assert len(reductions) == len(vectors) == 2
+    assert len(reductions) == 2
     assert np.array_equal(second.eigenvalues, fresh.eigenvalues)
     assert np.array_equal(second.amplitudes, fresh.amplitudes)
     assert np.array_equal(first.eigenvalues, second.eigenvalues)
@@ -272,32 +270,34 @@ def test_topology_solution_is_reused_for_a_shared_connectivity(monkeypatch, conv
 
 
 def test_kept_solutions_stay_within_their_memory_budget(monkeypatch):
-    """Over REUSE_BYTES, the eigenvectors of the oldest solutions are dropped first (and
-    recomputed to the same numbers when needed), then whole solutions, oldest first; one larger
-    than the budget is not kept at all (a 20,000-vertex solution is 6.4 GB)."""
+    """Over REUSE_BYTES or REUSE_ENTRIES, the least recently used solutions are dropped first;
+    one larger than the budget is not kept at all (a 20,000-vertex solution is 3.2 GB). A
+    dropped solution is solved again to the same numbers."""
     engine._SOLUTIONS.clear()
     matrices = [engine.laplacian(bunny(n), "topology") for n in (200, 300, 400)]
     signals = [np.asfortranarray(np.ones((m.shape[0], 2))) for m in matrices]
-    def reused(matrix, signal):
-        return engine._reused_projections(matrix, engine._matrix_key(matrix), signal)
+    keys = [engine._matrix_key(m) for m in matrices]
+    def reused(i):
+        return engine._reused_projections(matrices[i], keys[i], signals[i])
 
-    first = [reused(m, s) for m, s in zip(matrices, signals)]
-    solutions = list(engine._SOLUTIONS.values())
-    assert all(s.vectors is not None for s in solutions)
-    without = sum(s.nbytes - s.vectors.nbytes for s in solutions)
-    monkeypatch.setattr(engine, "REUSE_BYTES", without + solutions[-1].vectors.nbytes)
-    reused(matrices[-1], signals[-1])
-    assert [s.vectors is None for s in engine._SOLUTIONS.values()] == [True, True, False]
-    again = reused(matrices[0], signals[0])       # recomputed, the same
-    assert all(np.array_equal(a, b) for a, b in zip(again, first[0]))
+    first = [reused(i) for i in range(3)]
+    sizes = [s.nbytes for s in engine._SOLUTIONS.values()]
+    assert sizes[0] >= 200**2 * 8
+    monkeypatch.setattr(engine, "REUSE_BYTES", sizes[1] + sizes[2])
+    reused(2)
+    assert list(engine._SOLUTIONS) == keys[1:]
+    reused(1)                                     # now the most recently used
+    reused(0)                                     # solved again, the same; drops the 400
+    assert list(engine._SOLUTIONS) == [keys[1], keys[0]]
+    assert all(np.array_equal(a, b) for a, b in zip(reused(0), first[0]))
     monkeypatch.setattr(engine, "REUSE_BYTES", 1.0)
-    reused(matrices[1], signals[1])
+    reused(1)
     assert not engine._SOLUTIONS
     monkeypatch.setattr(engine, "REUSE_ENTRIES", 2)
     monkeypatch.setattr(engine, "REUSE_BYTES", 1e12)
-    for m, s in zip(matrices, signals):
-        reused(m, s)
-    assert len(engine._SOLUTIONS) == 2
+    for i in range(3):
+        reused(i)
+    assert list(engine._SOLUTIONS) == keys[1:]
     engine._SOLUTIONS.clear()
 
 
