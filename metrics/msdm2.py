@@ -147,13 +147,19 @@ def _sphere_walk(mesh: _Mesh, radius: float, centres: np.ndarray | None = None):
         t = np.where(inside | ~ok, 1.0, np.clip(t, 0.0, 1.0))
         ec.append(cc); eu.append(uu); ew.append(ww); ee.append(e); et.append(t); ein.append(inside)
         # newly reached vertices
-        key = np.unique(cc[inside] * n + ww[inside])
+        key = _sorted_unique(cc[inside] * n + ww[inside])
         key = key[~_in_sorted(key, seen)]
-        seen = np.union1d(seen, key)
+        seen = np.insert(seen, np.searchsorted(seen, key), key)   # still sorted, no repeats
         fc, fu = key // n, key % n
         vc.append(fc); vu.append(fu)
     cat = np.concatenate
     return (cat(vc), cat(vu)), (cat(ec), cat(eu), cat(ew), cat(ee), cat(et), cat(ein))
+
+
+def _sorted_unique(values: np.ndarray) -> np.ndarray:
+    """np.unique of an int array by one sort (numpy's hash-based unique is slower here)."""
+    values = np.sort(values)
+    return values[np.r_[True, values[1:] != values[:-1]]] if len(values) else values
 
 
 def _in_sorted(values: np.ndarray, sorted_array: np.ndarray) -> np.ndarray:
