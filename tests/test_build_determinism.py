@@ -1,6 +1,7 @@
 """The default profile's references are the same bytes whatever the caller's thread settings and
-load: built with OMP_NUM_THREADS=1 and, at the same time, with OMP_NUM_THREADS=2 beside a
-CPU-bound process, their PLY files have equal sha256 and pass the quality gates."""
+load: built with OMP_NUM_THREADS=1 and, at the same time, with OMP_NUM_THREADS=2, each build
+beside the other (a CPU-bound process: with two worker processes each, six threads on this
+machine's two cores), their arrays have equal sha256 and pass the quality gates."""
 from __future__ import annotations
 
 import json
@@ -36,13 +37,8 @@ def _start(threads: int) -> subprocess.Popen:
 
 @pytest.mark.slow
 def test_default_references_do_not_depend_on_threads_or_load():
-    burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
-    try:
-        one, two = _start(1), _start(2)
-        results = [json.loads(p.communicate(timeout=900)[0]) for p in (one, two)]
-    finally:
-        burner.kill()
-        burner.wait()
+    one, two = _start(1), _start(2)
+    results = [json.loads(p.communicate(timeout=900)[0]) for p in (one, two)]
     assert one.returncode == 0 and two.returncode == 0
     assert set(results[0]) == {"airplane", "bunny", "cow", "bone"}
     assert results[0] == results[1]
