@@ -8,7 +8,8 @@ LAPACK has no routine for this: ``dsteqr`` and ``dstevd`` form the N×N matrix Z
 LAPACK's ``dsteqr``, with its splitting test), whose plane rotations are applied to the rows of
 Y instead of the columns of Z. It is backward stable:
 eigenvalues within a small multiple of ε·‖T‖, as dense ``eigh``. Compiled by numba on the first
-call (the machine code is cached on disk, so later processes only load it).
+call; the machine code is cached on disk (beside this file, else in the user's cache folder), so
+later processes only load it; where neither can be written it is compiled once per process.
 """
 
 from __future__ import annotations
@@ -50,7 +51,16 @@ def ql_projections(diagonal: np.ndarray, offdiagonal: np.ndarray, signal: np.nda
     return d[order] * power, y[order]
 
 
-@njit(cache=True, nogil=True)
+def _compiled(function):
+    """``function`` compiled by numba, its machine code cached on disk where numba finds a
+    writable place (a read-only installation with no writable home has none)."""
+    try:
+        return njit(cache=True, nogil=True)(function)
+    except RuntimeError:      # "cannot cache function ...: no locator available"
+        return njit(nogil=True)(function)
+
+
+@_compiled
 def _implicit_ql(d, e, y, max_sweeps):
     """Implicit QL in place: ``d`` ← eigenvalues (unordered), ``e`` (T[i, i+1], e[N−1] = 0)
     destroyed, rows of ``y`` (N, k) ← ZᵀY. Returns 0, or 1 + the index of an eigenvalue that

@@ -1,12 +1,19 @@
 """metrics.tridiagonal: eigenvalues and ZᵀY of a symmetric tridiagonal matrix without forming Z,
 checked against scipy's dense and tridiagonal solvers and basis-free identities."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.linalg as sl
 
 from metrics import tridiagonal
 from metrics.tridiagonal import ql_projections
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def dense(d, e):
@@ -95,3 +102,25 @@ def test_no_convergence_is_an_error(monkeypatch):
     d[7] = np.nan
     with pytest.raises(np.linalg.LinAlgError, match="non-finite"):
         ql_projections(d, e, y)
+
+
+def test_works_where_numba_can_cache_nothing(tmp_path):
+    """A read-only installation with no writable home gives numba no cache folder: the kernel is
+    then compiled in memory, with the same numbers (``ZipCacheLocator`` alone finds no place for
+    a plain source file, as happens there)."""
+    rng = np.random.default_rng(6)
+    d, e, y = rng.random(40), rng.random(39), rng.random((40, 2))
+    np.savez(tmp_path / "t.npz", d=d, e=e, y=y)
+    code = ("import sys, numpy as np\n"
+            "from metrics.tridiagonal import ql_projections\n"
+            f"t = np.load({str(tmp_path / 't.npz')!r})\n"
+            "values, projections = ql_projections(t['d'], t['e'], t['y'])\n"
+            f"np.savez({str(tmp_path / 'out.npz')!r}, values=values, projections=projections)\n")
+    env = {**os.environ, "NUMBA_CACHE_LOCATOR_CLASSES": "ZipCacheLocator"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    out = np.load(tmp_path / "out.npz")
+    values, projections = ql_projections(d, e, y)
+    assert np.array_equal(out["values"], values)
+    assert np.array_equal(out["projections"], projections)
