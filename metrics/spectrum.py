@@ -424,7 +424,8 @@ def _matrix_key(matrix: sp.spmatrix) -> bytes:
 
 def _tridiagonal_projections(diagonal, offdiagonal, rotated):
     """Eigenvalues (ascending) of the tridiagonal T and ZᵀY (Z its eigenvectors) by implicit QL."""
-    # Imported here: numba's import costs 0.25 s, which commands that compute no spectrum skip.
+    # Imported here: numba costs 0.65 s per process (import, cached code), which commands that
+    # compute no spectrum skip.
     from .tridiagonal import ql_projections
 
     return ql_projections(diagonal, offdiagonal, rotated)
