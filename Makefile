@@ -10,13 +10,16 @@ OUT     ?= out
 # pip >= 22.3 (editable pyproject installs; `pip --python`, used by tests/installed_wheel.py):
 # upgraded only when the venv's own is older, not reinstalled on every fresh venv.
 # pip byte-compiles what it installs one file after another (about 80 s of a 2-minute setup
-# here); `compileall -j 0` compiles the same files on every core in half that time. Its exit
-# status is ignored, as pip ignores it: torch ships test files in newer Python syntax.
+# here); `compileall -j 0` compiles the same files on every core in half that time, and this
+# checkout's own packages too (where PYTHONDONTWRITEBYTECODE is set, as on this machine, every
+# process would otherwise compile them again: about 1 s per process). Its exit status is
+# ignored, as pip ignores it: torch ships test files in newer Python syntax.
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet 'pip>=22.3'
 	$(BIN)/pip install --quiet --no-compile -e '.[dask,study,ssfid,test]'
-	$(BIN)/python -m compileall -q -j 0 "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')" > /dev/null 2>&1 || true
+	$(BIN)/python -m compileall -q -j 0 "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')" \
+	  shape_grading metrics distortions meshinput > /dev/null 2>&1 || true
 	touch $(STAMP)
 
 setup: $(STAMP)
