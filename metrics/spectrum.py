@@ -1,8 +1,8 @@
 """Exact mesh spectrum for SAUCD (docs/saucd.md §4): all eigenvalues and the amplitudes F_k = ‖u_kᵀX‖₂.
 
 Only the projections u_kᵀX per eigenvector are needed, never the N×N eigenvectors U, so the
-engine avoids forming them (all steps are LAPACK, every eigenpair is exact to round-off). Each
-connected block of the matrix (a mesh component) is solved on its own:
+engine avoids forming them (LAPACK and one compiled QL loop; every eigenpair is exact to
+round-off). Each connected block of the matrix (a mesh component) is solved on its own:
 
 1. ``dsytrd``: Householder reduction L = Q T Qᵀ in place in one dense N×N array (O(N³), the
    step ``scipy.linalg.eigh(..., eigvals_only=True)`` spends most of its time in).

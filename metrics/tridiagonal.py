@@ -38,7 +38,7 @@ def ql_projections(diagonal: np.ndarray, offdiagonal: np.ndarray, signal: np.nda
     # Work on T / 2^p with ‖T / 2^p‖ near 1: exact in floating point, and the squares inside the
     # rotations can neither overflow nor underflow whatever the mesh's units.
     size = max(np.abs(diagonal).max(initial=0.0), np.abs(offdiagonal).max(initial=0.0))
-    power = 2.0 ** np.round(np.log2(size)) if size > 0 and np.isfinite(size) else 1.0
+    power = 2.0 ** np.round(np.log2(size)) if size > 0 else 1.0
     # QL on T reversed (PTP, P the exchange matrix) is QR on T: it deflates from T's last row up,
     # which splits exactly repeated eigenvalues of dsytrd's tridiagonal matrices of meshes 2–10×
     # less than QL from the first row (docs/saucd-conventions.md).
