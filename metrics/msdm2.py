@@ -30,6 +30,8 @@ Pure library: numpy, scipy and :mod:`meshinput`.
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -313,9 +315,9 @@ def _project(points: np.ndarray, mesh: _Mesh, chunk: int = 500_000):
     small = np.flatnonzero(spread <= limit)
     big = np.flatnonzero(spread > limit)
     cand = cKDTree(centroid[small]).query_ball_point(points, bound + limit + 1e-12 * (1 + bound))
-    counts = np.fromiter((len(c) for c in cand), dtype=np.int64, count=len(points))
+    counts = np.fromiter(map(len, cand), dtype=np.int64, count=len(points))
     qi = np.r_[np.repeat(np.arange(len(points)), counts), np.repeat(np.arange(len(points)), len(big))]
-    fi = np.r_[small[np.fromiter((j for c in cand for j in c), dtype=np.int64,
+    fi = np.r_[small[np.fromiter(itertools.chain.from_iterable(cand), dtype=np.int64,
                                  count=int(counts.sum()))], np.tile(big, len(points))]
     near = np.linalg.norm(points[qi] - centroid[fi], axis=1) - spread[fi] <= bound[qi] * (1 + 1e-9)
     qi, fi = qi[near], fi[near]

@@ -88,18 +88,13 @@ def screening_errors(points: np.ndarray) -> np.ndarray:
 
 def random_sessions(n_meshes: int, rounds: int, reps: int, seed: int,
                     design: str = designs.DEFAULT) -> np.ndarray:
-    """Points (reps × n_meshes) of sessions of ``design`` whose every choice is a fair coin flip."""
+    """Points (reps × n_meshes) of sessions of ``design`` whose every choice is a fair coin flip
+    (the design's vectorised ``play`` with equally good meshes: it draws a session's pairs as its
+    ``Session`` does)."""
     rng = np.random.default_rng([seed, n_meshes, rounds])
-    names = [str(i) for i in range(n_meshes)]
-    out = np.empty((reps, n_meshes))
-    session = designs.get(design).Session
-    for r in range(reps):
-        t = session(names, rounds=rounds, seed=int(rng.integers(2**63)))
-        while not t.complete:
-            for a, b in t.pending():
-                t.record((a, b), (a, b)[rng.integers(2)])
-        out[r] = [t.points[m] for m in names]
-    return out
+    seeds = rng.integers(2**63, size=reps)
+    counts = designs.get(design).play(np.zeros(n_meshes), 1.0, seeds, rounds, rng)
+    return counts.sum(axis=2)
 
 
 def auto_thresholds(points: np.ndarray, null: np.ndarray, quantile: float = AUTO_QUANTILE) -> np.ndarray:
