@@ -135,11 +135,12 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
         subjects: int | None = None, oracle: str = "levels", noise: float = 0.5, seed: int = 0,
         bootstrap: int | None = None, epsilon: float = DEFAULT_EPSILON,
         progress: bool = True, say=None, objects=None, extra_meshes=None,
-        allow_missing: bool = False) -> Path:
+        allow_missing: bool = False, draw: bool = True) -> Path:
     """The whole pipeline; returns the report's ``index.html``.
 
     ``objects`` and ``extra_meshes`` (own meshes, name → path) select what is built, as in
-    :func:`shape_grading.dataset.build.build_dataset`; ``allow_missing``: see report."""
+    :func:`shape_grading.dataset.build.build_dataset`; ``allow_missing``: see report;
+    ``draw=False``: the report without figures (tables and page only)."""
 
     if profile not in PROFILES:
         raise ShapeGradingError(f"unknown profile {profile!r} (choose from {', '.join(PROFILES)})")
@@ -207,10 +208,11 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
         say(f"report: -> {report_dir}")
         report(ds_dir, report_dir, metrics_csv, scores_csv,
                weights.parent if weights.is_file() else None, n_boot=bootstrap, seed=seed,
-               progress=progress, allow_missing=allow_missing, jobs=workers)
+               progress=progress, allow_missing=allow_missing, jobs=workers, draw=draw)
 
     steps.run("report", [index], inputs,
-              {"bootstrap": bootstrap, "seed": seed, "allow_missing": allow_missing}, do_report)
+              {"bootstrap": bootstrap, "seed": seed, "allow_missing": allow_missing,
+               "draw": draw}, do_report)
     say(f"run: done in {time.perf_counter() - started:.1f} s")
     return index
 
@@ -238,6 +240,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--allow-missing", action="store_true",
                         help="report over the objects that have human scores (default: an "
                         "object without scores is an error)")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="report tables and page only, no figures (faster)")
 
 
 def main(args) -> int:
@@ -246,7 +250,7 @@ def main(args) -> int:
                                 "combined with --dataset")
     index = run(args.profile, args.dataset, args.out, args.jobs, args.subjects, args.oracle,
                 args.noise, args.seed, args.bootstrap, args.epsilon,
-                allow_missing=args.allow_missing, **selection(args))
+                allow_missing=args.allow_missing, draw=not args.no_figures, **selection(args))
     print(f"report: {index}")
     print((index.parent / "tables" / "srocc.md").read_text(), end="")
     return 0

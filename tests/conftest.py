@@ -19,8 +19,7 @@ from shape_grading.dataset.manifest import resolve
 # Slowest first, so that no long test starts near the end while the other worker idles: the
 # tests of the session's installed run (one xdist group: one worker, no waiting on the other's
 # lock; make test passes --dist loadgroup), then these (node-id endings, slowest first).
-SLOW_FIRST = ["test_measure.py::test_measure_all_metrics_on_quick_dataset_local_and_dask",
-              "test_build_determinism.py::test_default_references_do_not_depend_on_threads_or_load",
+SLOW_FIRST = ["test_build_determinism.py::test_default_references_do_not_depend_on_threads_or_load",
               "test_quality.py::test_accept_lets_the_failed_gates_through_with_warnings",
               "test_study_browser.py::test_whole_session_by_clicking",
               "test_run.py::test_run_prefers_a_judgment_database_then_the_datasets_human_scores",
@@ -58,9 +57,11 @@ def shared_once(tmp_path_factory, name: str, make: Callable[[Path], object]) -> 
 @pytest.fixture(scope="session")
 def quick_dataset(tmp_path_factory) -> Path:
     """Folder of ``shape-grading build --profile quick`` (2 objects × 28 meshes, ~800 faces),
-    built once per session; tests read it (and may add to its spectrum cache), never change it."""
+    built once per session in one process; tests read it (and may add to its spectrum cache),
+    never change it."""
     return shared_once(tmp_path_factory, "quick_dataset",
-                       lambda folder: build_dataset(folder, profile="quick", progress=False))
+                       lambda folder: build_dataset(folder, profile="quick", jobs=1,
+                                                    progress=False))
 
 
 @pytest.fixture(scope="session")

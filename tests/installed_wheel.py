@@ -1,7 +1,8 @@
 """The project's wheel, installed (not editable) into a fresh virtual environment outside the
 checkout, and ``shape-grading run --profile quick`` run with it from another folder: made once per
 test session (``installed_quick_run`` in conftest.py); ``test_wheel.py`` checks the installation,
-``test_run.py`` the run's outputs.
+``test_run.py`` the run's outputs, ``test_measure.py`` its metric table and ``test_build.py`` its
+dataset.
 
 The fresh environment sees exactly the distributions the wheel declares (with the study extra),
 transitively: rather than unpacking them again (about a gigabyte, minutes), it links the ones
@@ -29,7 +30,8 @@ RUN = ["run", "--profile", "quick", "--out", "q"]  # in ``elsewhere``, with the 
 
 def clean_env() -> dict:
     env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME", "SHAPE_GRADING_CACHE")}
+           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME", "SHAPE_GRADING_CACHE",
+                        "SHAPE_GRADING_SSFID_WEIGHTS")}
     env.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     return env
 

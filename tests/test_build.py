@@ -2,8 +2,6 @@
 import hashlib
 import json
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -56,14 +54,18 @@ def test_stream_seed_is_the_name_hash_not_python_hash():
 
 
 @pytest.mark.slow
-def test_cli_build_into_fresh_folder_is_byte_identical_with_two_jobs(quick_dataset, tmp_path):
-    out = tmp_path / "again"
-    run = subprocess.run([sys.executable, "-m", "shape_grading", "build", "--profile", "quick",
-                          "--out", str(out), "--jobs", "2"], capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
+def test_the_installed_runs_build_is_byte_identical_to_this_checkouts(quick_dataset,
+                                                                      installed_quick_run):
+    """The session's installed ``run --profile quick`` built its dataset in another folder with
+    a worker per core; quick_dataset was built here in one process: the same bytes, file for file."""
+    out = installed_quick_run.out / "dataset"
+    assert installed_quick_run.log["returncode"] == 0, installed_quick_run.log["stderr"]
     assert (out / "dataset.json").read_bytes() == (quick_dataset / "dataset.json").read_bytes()
-    for rec in json.loads((out / "dataset.json").read_text())["meshes"]:
-        assert (out / rec["path"]).read_bytes() == (quick_dataset / rec["path"]).read_bytes()
+    info = json.loads((out / "dataset.json").read_text())
+    paths = [o["path"] for o in info["objects"].values()] + [m["path"] for m in info["meshes"]]
+    assert len(paths) == 2 + 56
+    for rel in paths:
+        assert (out / rel).read_bytes() == (quick_dataset / rel).read_bytes(), rel
 
 
 def _spy(monkeypatch, stop_after=None):

@@ -248,7 +248,7 @@ def test_generic_replica_runs_through_run_dataset(tmp_path):
     assert all((out / m["path"]).is_symlink() for m in ds.info["meshes"])
     run_out = tmp_path / "run"
     assert cli_main(["run", "--dataset", str(out), "--out", str(run_out), "--bootstrap", "0",
-                     "--jobs", "1"]) == 0
+                     "--jobs", "1", "--no-figures"]) == 0
     bench = pd.read_csv(run_out / "report" / "benchmark.csv")
     human, _ = read_human_scores(out / "human" / "human_scores.csv")
     raw = pd.read_csv(table)

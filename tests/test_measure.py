@@ -10,7 +10,8 @@ import metrics
 from shape_grading import cli
 from shape_grading.errors import ShapeGradingError
 from shape_grading.executors import make_executor
-from shape_grading.benchmark.measure import COLUMNS, KNOT_COLUMNS, measure, parse_metrics
+from shape_grading.benchmark.measure import (CACHE_ENV, COLUMNS, KNOT_COLUMNS, measure,
+                                             parse_metrics)
 
 SAMPLES = 3000  # surface samples per mesh in these tests (the default is 30000)
 # distortion kinds that remesh, so dihedral_error (shared connectivity only) is n/a on them
@@ -38,17 +39,15 @@ def small_copy(dataset, dest, meshes=3, one_per_kind=False):
 
 
 @pytest.mark.slow
-def test_measure_all_metrics_on_quick_dataset_local_and_dask(quick_dataset, tmp_path, monkeypatch,
-                                                             capsys):
-    """Every metric × every mesh on the local pool (2 workers); only ssfid is unavailable (no
-    weights) and dihedral_error n/a where the connectivity changes, exit status 0; then a
-    two-worker Dask LocalCluster gives the same cells on one mesh of each kind."""
-    monkeypatch.delenv("SHAPE_GRADING_SSFID_WEIGHTS", raising=False)
-    out = tmp_path / "local" / "metrics.csv"
-    status = cli.main(["measure", "--dataset", str(quick_dataset), "--out", str(out),
-                       "--jobs", "2", "--samples", str(SAMPLES)])
-    assert status == 0
-    assert "0 failed, 56 unavailable, 24 n/a" in capsys.readouterr().out
+def test_measure_all_metrics_on_quick_dataset_local_and_dask(installed_quick_run, tmp_path,
+                                                             monkeypatch, capsys):
+    """Every metric × every mesh, as the session's installed ``run --profile quick`` measured
+    them on the local pool (installed_wheel.py): only ssfid is unavailable (no weights) and
+    dihedral_error n/a where the connectivity changes; then this checkout's ``measure`` command on
+    a two-worker Dask LocalCluster gives the same cells on one mesh of each kind, exit status 0."""
+    assert installed_quick_run.log["returncode"] == 0, installed_quick_run.log["stderr"]
+    dataset = installed_quick_run.out / "dataset"
+    out = installed_quick_run.out / "measure" / "metrics.csv"
     table = pd.read_csv(out, keep_default_na=False, na_values={"value": [""]})
     assert list(table.columns) == COLUMNS
     assert len(table) == 2 * 28 * len(parse_metrics("default"))
@@ -75,6 +74,7 @@ def test_measure_all_metrics_on_quick_dataset_local_and_dask(quick_dataset, tmp_
     assert np.allclose(pivot["saucd_weighted"], pivot["saucd"], rtol=1e-9)
     info = json.loads((out.parent / "measure.json").read_text())
     assert info["saucd_weights"] == "all ones" and info["complete"] is True
+    assert info["executor"] == "local" and info["settings"]["chamfer"]["samples"] == SAMPLES
     assert info["metrics"]["iou"]["lower_is_better"] is False
     assert info["failed_cells"] == 0 and info["unavailable_cells"] == 56
     assert info["not_applicable_cells"] == 24
@@ -87,21 +87,29 @@ def test_measure_all_metrics_on_quick_dataset_local_and_dask(quick_dataset, tmp_
     # plain SAUCD = sum of the knot masses (all-ones weights, docs/saucd.md §8)
     sums = knots.groupby(["object", "kind", "level"])["value"].sum()
     assert np.allclose(sums.to_numpy(), pivot["saucd"].to_numpy(), rtol=1e-9)
-    assert any((quick_dataset / "cache" / "spectra").iterdir())  # the default spectrum cache
+    assert any((dataset / "cache" / "spectra").iterdir())  # the default spectrum cache
 
     # --- the same values from a two-worker Dask LocalCluster, on one object's mesh of each kind
-    # (the cells of a pair depend on that pair only), with its own spectrum cache so that it
-    # recomputes every spectrum (one test: the local run is shared)
-    small = small_copy(quick_dataset, tmp_path / "small", one_per_kind=True)
-    csv = measure(small, out=tmp_path / "dask" / "metrics.csv", jobs=2, executor="dask",
-                  samples=SAMPLES, progress=False, cache_dir=tmp_path / "dask" / "spectra")
+    # (the cells of a pair depend on that pair only); the copy has an empty spectrum cache of its
+    # own, so every spectrum is computed again
+    monkeypatch.delenv("SHAPE_GRADING_SSFID_WEIGHTS", raising=False)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    small = small_copy(dataset, tmp_path / "small", one_per_kind=True)
+    csv = tmp_path / "dask" / "metrics.csv"
+    capsys.readouterr()
+    status = cli.main(["measure", "--dataset", str(small), "--out", str(csv), "--jobs", "2",
+                       "--executor", "dask", "--samples", str(SAMPLES)])
+    assert status == 0
+    cells = 7 * len(parse_metrics("default"))
+    assert f"{cells} cells, 0 failed, 7 unavailable, 3 n/a" in capsys.readouterr().out
+    assert any((small / "cache" / "spectra").iterdir())
     dask = pd.read_parquet(csv.with_suffix(".parquet"))
     pairs = dask[["object", "kind", "level"]].drop_duplicates()
     assert len(pairs) == 7 and set(pairs["kind"]) == set(table["kind"])
     assert set(pairs["level"]) == {1, 2, 3, 4} and len(set(pairs["object"])) == 1
     columns = ["object", "kind", "level", "metric", "error"]
-    local = pd.read_parquet(out.with_suffix(".parquet")).merge(pairs).reset_index(drop=True)
-    assert len(dask) == 7 * len(parse_metrics("default")) == len(local)
+    local = parquet.merge(pairs).reset_index(drop=True)
+    assert len(dask) == cells == len(local)
     assert set(dask["error"].str.split(":").str[0]) == {"", "unavailable", "n/a"}
     assert local[columns].equals(dask[columns])
     assert np.array_equal(local["value"].to_numpy(), dask["value"].to_numpy(), equal_nan=True)

@@ -135,22 +135,23 @@ def test_run_prefers_a_judgment_database_then_the_datasets_human_scores(tmp_path
     (dataset / "human" / "human_scores.json").write_text('{"observers": "human"}')
     messages = []
     index = run("quick", dataset=dataset, out=out, progress=False, say=messages.append,
-                bootstrap=20, jobs=1)
+                bootstrap=20, jobs=1, draw=False)
     assert any(m.startswith("measure: up to date") for m in messages)
     assert any(m.startswith("scores: the dataset's own") for m in messages)
     md = (index.parent / "tables" / "srocc.md").read_text()
     assert md.splitlines()[0] == "## SROCC" and "simulated" not in index.read_text()
+    assert not list(index.parent.glob("figures/*.png"))  # draw=False (run --no-figures)
     # 2. a judgment database with complete sessions wins (here from simulated subjects)
     simulate(dataset, out / "judgments.sqlite", 2, noise=0.2, seed=9)
     messages.clear()
     index = run("quick", dataset=dataset, out=out, progress=False, say=messages.append,
-                bootstrap=20, jobs=1)
+                bootstrap=20, jobs=1, draw=False)
     assert any(m.startswith("scores: from the judgment database") for m in messages)
     md = (index.parent / "tables" / "srocc.md").read_text()
     assert md.splitlines()[0] == "## SROCC — simulated observers (2 subjects)"
     messages.clear()
     run("quick", dataset=dataset, out=out, progress=False, say=messages.append, bootstrap=20,
-        jobs=1)
+        jobs=1, draw=False)
     assert not any("from the judgment database" in m for m in messages)  # unchanged: reused
     assert {m.split(":")[0] for m in messages if "up to date" in m} == {
         "measure", "train-weights", "report"}
