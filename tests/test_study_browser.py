@@ -7,6 +7,7 @@ Set ``SHAPE_GRADING_SCREENSHOT=path.png`` to keep a copy of the screenshot.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import socket
@@ -47,6 +48,15 @@ COUNT_DRAWN = """(ids) => ids.map((id) => {
   return { drawn: n, total: c.width * c.height };
 })"""
 VIEWS = ["view-left", "view-right", "view-reference"]
+VIEWPORT = {"width": 1280, "height": 860}
+
+
+def page_options(keep_screenshots) -> dict:
+    """A page of VIEWPORT whose canvases have half the resolution (a quarter of the pixels:
+    SwiftShader draws every frame of the turntable on the CPU, and this halves the CPU time of a
+    clicked-through session); the layout, and so every click, is the same. Full resolution when
+    screenshots are kept."""
+    return {"viewport": VIEWPORT, "device_scale_factor": 1 if keep_screenshots else 0.5}
 
 
 class Server:
@@ -94,7 +104,7 @@ def test_whole_session_by_clicking(browser, tmp_path):
     dataset = make_dataset(tmp_path / "dataset")
     db = tmp_path / "judgments.sqlite"
     with Server(create_app(dataset, db, render="mid", admin_token="t")) as url:
-        page = browser.new_page(viewport={"width": 1280, "height": 860})
+        page = browser.new_page(**page_options(os.environ.get("SHAPE_GRADING_SCREENSHOT")))
         errors = []
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(url)
@@ -108,6 +118,12 @@ def test_whole_session_by_clicking(browser, tmp_path):
         # the study's render style (mid: Lambert + weak Blinn-Phong) on all three views
         assert page.evaluate("() => window.studyTurntable.viewers.map((v) => v.style.specular)") \
             == [0.25] * 3
+        # each canvas holds devicePixelRatio pixels per CSS pixel, as the viewer sizes it
+        dpr = page.evaluate("() => window.devicePixelRatio")
+        sizes = page.evaluate("(ids) => ids.map((id) => { const c = document.getElementById(id);"
+                              " return [c.width, c.clientWidth, c.height, c.clientHeight]; })", VIEWS)
+        assert all(w == max(1, math.floor(cw * dpr + 0.5)) and h == max(1, math.floor(ch * dpr + 0.5))
+                   for w, cw, h, ch in sizes), (dpr, sizes)
         # all three views drew the mesh, and it turns
         first = page.evaluate(COUNT_DRAWN, VIEWS)
         for view, c in zip(VIEWS, first):
@@ -205,7 +221,7 @@ def test_frame_rate_with_three_50k_face_meshes(browser, tmp_path):
                            names=[("whiteNoise", 1), ("whiteNoise", 2)])
     assert json.loads((dataset / "dataset.json").read_text())["objects"]["torus"]["faces"] == 50000
     with Server(create_app(dataset, tmp_path / "j.sqlite", render="specular")) as url:
-        page = browser.new_page(viewport={"width": 1280, "height": 860})
+        page = browser.new_page(viewport=VIEWPORT)
         page.goto(url)
         page.wait_for_selector('body[data-phase="form"]')
         page.click("#start")
@@ -240,7 +256,7 @@ def test_prolific_participant_consents_meets_a_catch_trial_gets_a_code_and_is_re
     query = "?PROLIFIC_PID=5f3a9c1e2b7d4a6f8e0c1d2b&STUDY_ID=6a1b2c3d4e5f&SESSION_ID=abc123"
     shots = os.environ.get("SHAPE_GRADING_SCREENSHOT_DIR")
     with Server(app) as url:
-        page = browser.new_page(viewport={"width": 1280, "height": 860})
+        page = browser.new_page(**page_options(shots))
         errors = []
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(url + "?PROLIFIC_PID=%7B%7B%25PROLIFIC_PID%25%7D%7D&STUDY_ID=a&SESSION_ID=b")
@@ -281,7 +297,7 @@ def test_prolific_participant_consents_meets_a_catch_trial_gets_a_code_and_is_re
         # the same PID in a fresh browser (no localStorage): resumed where they were, no form
         judged = page.evaluate("() => window.studyState.session.judged")
         page.close()
-        context = browser.new_context(viewport={"width": 1280, "height": 860})
+        context = browser.new_context(**page_options(shots))
         page = context.new_page()
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(url + query)
