@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from shape_grading.study import designs
 from shape_grading.study.tournament import SwissTournament, TournamentError
 
 NAMES = [f"obj_kind{k}_{lvl}" for k in range(7) for lvl in range(1, 5)]
@@ -186,3 +187,26 @@ def test_noiseless_choices_rank_by_quality():
     t = play(SwissTournament(NAMES, seed=3), None, quality)
     # the best mesh wins all 6 rounds, the worst loses them all
     assert t.points[NAMES[-1]] == 6 and t.points[NAMES[0]] == 0
+
+
+@pytest.mark.parametrize("design", designs.DESIGNS)
+def test_each_round_accepts_exactly_its_own_pairs(design):
+    """Every design: a round's pairs are accepted in either orientation (and returned in the
+    round's), the previous round's other pairs are refused once the round has moved on, and
+    the session ends after the design's budget of choices."""
+    t = designs.get(design).Session(NAMES, rounds=6, seed=3)
+    rng, previous = np.random.default_rng(0), []
+    while not t.complete:
+        current = t.pairs()
+        keys = {frozenset(p) for p in current}
+        for a, b in previous:
+            if frozenset((a, b)) not in keys:
+                with pytest.raises(TournamentError, match="is not a pair of round"):
+                    t.check((a, b), a)
+        assert [t.check((b, a), b) for a, b in current] == current
+        for pair in current:
+            t.record(pair, pair[rng.integers(2)])
+        previous = current
+    assert len(t.history) == designs.budget(len(NAMES), 6) and t.pairs() == []
+    with pytest.raises(TournamentError, match="complete"):
+        t.check(previous[0], previous[0][0])

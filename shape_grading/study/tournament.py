@@ -60,6 +60,7 @@ class SwissTournament:
         self.order: tuple[str, ...] = tuple(self.stimuli[i] for i in permutation)
         self.history: list[tuple[int, str, str, str]] = []
         self._judged: dict[frozenset, str] = {}  # current-round pair -> winner
+        self._indexed: tuple[int | None, dict] = (None, {})  # (round, pair key -> oriented pair)
 
     # ---- queries -------------------------------------------------------------------------
     @property
@@ -72,6 +73,13 @@ class SwissTournament:
             return []
         o = self.order
         return [(o[i], o[i + 1]) for i in range(0, len(o) - 1, 2)]
+
+    def _pair_index(self) -> dict[frozenset, tuple[str, str]]:
+        """The current round's pairs by their unordered key, made once per round (a store
+        replays a session's whole history on every choice)."""
+        if self._indexed[0] != self.round:
+            self._indexed = (self.round, {frozenset(p): p for p in self.pairs()})
+        return self._indexed[1]
 
     def pending(self) -> list[tuple[str, str]]:
         """Current-round pairs not judged yet, in order."""
@@ -97,7 +105,7 @@ class SwissTournament:
             raise TournamentError(
                 f"the tournament is complete ({self.rounds} rounds); no more choices are accepted")
         key = frozenset((a, b))
-        oriented = next((p for p in self.pairs() if frozenset(p) == key), None)
+        oriented = self._pair_index().get(key)
         if oriented is None:
             raise TournamentError(
                 f"pair ({a}, {b}) is not a pair of round {self.round}")
@@ -115,7 +123,7 @@ class SwissTournament:
         self._judged[frozenset((a, b))] = winner
         self.points[winner] += 1
         self.history.append((self.round, a, b, winner))
-        if len(self._judged) == len(self.pairs()):
+        if not self.complete and len(self._judged) == len(self._pair_index()):
             self._next_round()
 
     def _next_round(self) -> None:
