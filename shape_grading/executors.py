@@ -2,6 +2,9 @@
 
 - ``local`` with ``jobs=1``: the tasks run one after another in this process (no worker to spawn;
   BLAS keeps all its threads).
+- ``local`` with ``pool``: the caller's running executor, shared by several steps (``run``
+  starts one pool for all of its steps, so no step spawns and imports its own workers); it is
+  left running.
 - ``local``: a ``ProcessPoolExecutor`` with the ``spawn`` start method. The machine's cores are
   divided between the workers: each worker's BLAS/OpenMP pools get ``cores // jobs`` threads
   (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` are set in the environment
@@ -72,7 +75,10 @@ class InlineExecutor(Executor):
 
 
 @contextlib.contextmanager
-def local_executor(jobs: int | None = None) -> Iterator[Executor]:
+def local_executor(jobs: int | None = None, pool: Executor | None = None) -> Iterator[Executor]:
+    if pool is not None:
+        yield pool
+        return
     jobs = jobs or default_jobs()
     if jobs == 1:
         yield InlineExecutor()
@@ -124,13 +130,14 @@ def dask_executor(jobs: int | None = None, scheduler: str | None = None) -> Iter
         yield client.get_executor()
 
 
-def make_executor(kind: str = "local", jobs: int | None = None,
-                  scheduler: str | None = None) -> contextlib.AbstractContextManager[Executor]:
-    """A context manager yielding the executor ``kind`` (``local`` or ``dask``)."""
+def make_executor(kind: str = "local", jobs: int | None = None, scheduler: str | None = None,
+                  pool: Executor | None = None) -> contextlib.AbstractContextManager[Executor]:
+    """A context manager yielding the executor ``kind`` (``local``, or the running ``pool`` if
+    given; or ``dask``)."""
     if kind == "local":
         if scheduler:
             raise ShapeGradingError("--scheduler needs --executor dask")
-        return local_executor(jobs)
+        return local_executor(jobs, pool)
     if kind == "dask":
         return dask_executor(jobs, scheduler)
     raise ShapeGradingError(f"unknown executor {kind!r} (choose from {', '.join(EXECUTORS)})")

@@ -13,6 +13,7 @@ partial work.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import sys
@@ -25,7 +26,7 @@ from .benchmark.train import DEFAULT_EPSILON, HELDOUT_FILE, train_weights
 from .dataset.build import add_selection_arguments, build_dataset, selection
 from .dataset.reader import Dataset
 from .errors import ShapeGradingError
-from .executors import default_jobs
+from .executors import default_jobs, local_executor
 from .fileio import sha256_file, write_json
 from .outputs import MEASURE_TABLE, SIMULATION_FILE, STATE_FILE
 from .study.scores import scores
@@ -89,7 +90,7 @@ def _database_state(db: Path) -> tuple[int, str]:
 
 
 def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, oracle: str,
-                  noise: float, seed: int, jobs: int, say) -> Path:
+                  noise: float, seed: int, jobs: int, pool, say) -> Path:
     """Path of the human scores to use, computing them if needed (module docstring order)."""
     human_dir = out / "human"
     human_csv = human_dir / "human_scores.csv"
@@ -101,7 +102,7 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
         source = {"database": str(db.resolve()), "state": state}
         if not human_csv.is_file() or _json(source_file) != source:
             say(f"scores: from the judgment database {db}")
-            scores(db, out=human_dir, dataset=ds_dir, jobs=jobs)
+            scores(db, out=human_dir, dataset=ds_dir, jobs=jobs, pool=pool)
             write_json(source_file, source)
         return human_csv
     official = ds_dir / "human" / "human_scores.csv"
@@ -126,7 +127,7 @@ def _human_scores(ds_dir: Path, out: Path, metrics_csv: Path, subjects: int, ora
     sim_db.parent.mkdir(parents=True, exist_ok=True)
     simulate(ds_dir, sim_db, subjects, oracle=oracle, noise=noise, seed=seed,
              measure=metrics_csv if oracle != "levels" else None)
-    scores(sim_db, out=human_dir, dataset=ds_dir, seed=seed, jobs=jobs)
+    scores(sim_db, out=human_dir, dataset=ds_dir, seed=seed, jobs=jobs, pool=pool)
     write_json(human_dir / SIMULATION_FILE, settings)
     return human_csv
 
@@ -151,68 +152,71 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
     out = Path(out) if out else Path("out") / profile
     workers = jobs or default_jobs()   # build, scores and report; measure records its own default
     started = time.perf_counter()
+    with contextlib.ExitStack() as stack:
+        # one pool for every step: workers are spawned, and import the libraries, once per run
+        pool = stack.enter_context(local_executor(workers)) if workers > 1 else None
+        if dataset is None:
+            say(f"build: profile {profile} -> {out / 'dataset'}")
+            ds_dir = Path(build_dataset(out / "dataset", profile=profile, jobs=workers,
+                                        progress=progress, objects=objects,
+                                        extra_meshes=extra_meshes, pool=pool))
+        else:
+            ds_dir = Path(dataset)
+        Dataset(ds_dir)  # clear error when the folder is not a dataset
 
-    if dataset is None:
-        say(f"build: profile {profile} -> {out / 'dataset'}")
-        ds_dir = Path(build_dataset(out / "dataset", profile=profile, jobs=workers,
-                                    progress=progress, objects=objects,
-                                    extra_meshes=extra_meshes))
-    else:
-        ds_dir = Path(dataset)
-    Dataset(ds_dir)  # clear error when the folder is not a dataset
+        steps = _Steps(out, say)
+        metrics_csv = out / MEASURE_TABLE
+        knots_csv = metrics_csv.parent / "knot_masses.csv"
+        measure_json = metrics_csv.parent / "measure.json"
 
-    steps = _Steps(out, say)
-    metrics_csv = out / MEASURE_TABLE
-    knots_csv = metrics_csv.parent / "knot_masses.csv"
-    measure_json = metrics_csv.parent / "measure.json"
+        def do_measure():
+            say(f"measure: {ds_dir} -> {metrics_csv}")
+            measure(ds_dir, out=metrics_csv, jobs=jobs, progress=progress, pool=pool)
+            failed = _json(measure_json).get("failed_cells", 0)
+            if failed:  # not recorded as done: the next run retries the failed cells
+                say(f"measure: warning: {failed} cells failed; the report counts them as missing")
+                raise _Incomplete
 
-    def do_measure():
-        say(f"measure: {ds_dir} -> {metrics_csv}")
-        measure(ds_dir, out=metrics_csv, jobs=jobs, progress=progress)
-        failed = _json(measure_json).get("failed_cells", 0)
-        if failed:  # not recorded as done: the next run retries the failed cells
-            say(f"measure: warning: {failed} cells failed; the report counts them as missing")
-            raise _Incomplete
+        try:
+            steps.run("measure", [metrics_csv, knots_csv, measure_json], [ds_dir / "dataset.json"],
+                      {}, do_measure)
+        except _Incomplete:
+            pass
 
-    try:
-        steps.run("measure", [metrics_csv, knots_csv, measure_json], [ds_dir / "dataset.json"],
-                  {}, do_measure)
-    except _Incomplete:
-        pass
+        scores_csv = _human_scores(ds_dir, out, metrics_csv, subjects, oracle, noise, seed,
+                                   workers, pool, say)
 
-    scores_csv = _human_scores(ds_dir, out, metrics_csv, subjects, oracle, noise, seed,
-                               workers, say)
+        weights = out / "weights" / "weights.json"
+        heldout = weights.parent / HELDOUT_FILE
 
-    weights = out / "weights" / "weights.json"
-    heldout = weights.parent / HELDOUT_FILE
+        def do_train():
+            say(f"train-weights: -> {weights}")
+            train_weights(metrics_csv.parent, scores_csv, weights, epsilon)
 
-    def do_train():
-        say(f"train-weights: -> {weights}")
-        train_weights(metrics_csv.parent, scores_csv, weights, epsilon)
+        try:
+            steps.run("train-weights", [weights, heldout], [knots_csv, scores_csv],
+                      {"epsilon": epsilon}, do_train)
+        except ShapeGradingError as exc:  # e.g. no knot masses: report without learned weights
+            say(f"train-weights: skipped ({exc}); saucd_weighted will be reported unavailable")
+            weights.unlink(missing_ok=True)
+            heldout.unlink(missing_ok=True)
 
-    try:
-        steps.run("train-weights", [weights, heldout], [knots_csv, scores_csv],
-                  {"epsilon": epsilon}, do_train)
-    except ShapeGradingError as exc:  # e.g. no knot masses: report without learned weights
-        say(f"train-weights: skipped ({exc}); saucd_weighted will be reported unavailable")
-        weights.unlink(missing_ok=True)
-        heldout.unlink(missing_ok=True)
+        report_dir = out / "report"
+        index = report_dir / "index.html"
+        inputs = [ds_dir / "dataset.json", metrics_csv, measure_json, scores_csv,
+                  scores_csv.with_suffix(".json"), scores_csv.parent / SIMULATION_FILE, weights,
+                  heldout]
 
-    report_dir = out / "report"
-    index = report_dir / "index.html"
-    inputs = [ds_dir / "dataset.json", metrics_csv, measure_json, scores_csv,
-              scores_csv.with_suffix(".json"), scores_csv.parent / SIMULATION_FILE, weights,
-              heldout]
+        def do_report():
+            say(f"report: -> {report_dir}")
+            report(ds_dir, report_dir, metrics_csv, scores_csv,
+                   weights.parent if weights.is_file() else None, n_boot=bootstrap, seed=seed,
+                   progress=progress, allow_missing=allow_missing, jobs=workers, draw=draw,
+                   pool=pool)
 
-    def do_report():
-        say(f"report: -> {report_dir}")
-        report(ds_dir, report_dir, metrics_csv, scores_csv,
-               weights.parent if weights.is_file() else None, n_boot=bootstrap, seed=seed,
-               progress=progress, allow_missing=allow_missing, jobs=workers, draw=draw)
-
-    steps.run("report", [index], inputs,
-              {"bootstrap": bootstrap, "seed": seed, "allow_missing": allow_missing,
-               "draw": draw}, do_report)
+        steps.run("report", [index], inputs,
+                  {"bootstrap": bootstrap, "seed": seed, "allow_missing": allow_missing,
+                   "draw": draw}, do_report)
     say(f"run: done in {time.perf_counter() - started:.1f} s")
     return index
 

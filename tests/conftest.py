@@ -86,6 +86,38 @@ def quick_references(quick_recipe) -> dict[str, trimesh.Trimesh]:
     return {spec.name: prepare_reference(spec)[0] for spec in quick_recipe.objects}
 
 
+class CountingPool:
+    """Stands in for a process pool: runs each task at once in this process and names it."""
+
+    def __init__(self, max_workers=None, **_):
+        from shape_grading.executors import InlineExecutor
+
+        self.jobs, self.tasks, self._inline = max_workers, [], InlineExecutor()
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.tasks.append(fn.__name__)
+        return self._inline.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait=True, cancel_futures=False):
+        pass
+
+
+@pytest.fixture
+def counted_pools(monkeypatch) -> list[CountingPool]:
+    """Every process pool ``shape_grading.executors`` starts, as a :class:`CountingPool`
+    (appended to the returned list): which steps start pools, and what runs on each."""
+    from shape_grading import executors
+
+    made: list[CountingPool] = []
+
+    def start(**kwargs):
+        made.append(CountingPool(**kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(executors, "ProcessPoolExecutor", start)
+    return made
+
+
 @pytest.fixture
 def tiny_mesh() -> trimesh.Trimesh:
     """A closed icosphere of radius 1 (162 vertices, 320 faces)."""

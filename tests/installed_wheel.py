@@ -1,8 +1,8 @@
 """The project's wheel, installed (not editable) into a fresh virtual environment outside the
 checkout, and ``shape-grading run --profile quick`` run with it from another folder: made once per
 test session (``installed_quick_run`` in conftest.py); ``test_wheel.py`` checks the installation,
-``test_run.py`` the run's outputs, ``test_measure.py`` its metric table and ``test_build.py`` its
-dataset.
+``test_run.py`` the run's outputs, ``test_measure.py`` its metric table, ``test_build.py`` its
+dataset, ``test_figures.py`` its figures and ``test_file_modes.py`` the modes of its files.
 
 The fresh environment sees exactly the distributions the wheel declares (with the study extra),
 transitively: rather than unpacking them again (about a gigabyte, minutes), it links the ones
@@ -15,6 +15,7 @@ import importlib.metadata
 import json
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import time
@@ -26,6 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SKIP = shutil.ignore_patterns(".venv", ".git", "out", "build", "*.egg-info", "__pycache__",
                               ".pytest_cache", ".cache", "*.pyc")
 RUN = ["run", "--profile", "quick", "--out", "q"]  # in ``elsewhere``, with the installed command
+UMASK = 0o022  # the run's; run.json records the modes of the files it wrote (test_file_modes.py)
 
 
 def clean_env() -> dict:
@@ -97,7 +99,8 @@ class Installed:
 def make(folder: Path) -> None:
     """Build the wheel offline from a copy of the checkout (the checkout stays clean), install it
     into ``folder/venv`` and run the quick profile in ``folder/elsewhere``; the run's stdout,
-    stderr and step times go to ``folder/run.json``."""
+    stderr, step times and the permission bits of every file it wrote (relative path under its
+    output folder → mode, before any test reads or adds to it) go to ``folder/run.json``."""
     env, began = clean_env(), time.perf_counter()
     if folder.exists():
         shutil.rmtree(folder)  # a half-made one from an interrupted session
@@ -124,10 +127,12 @@ def make(folder: Path) -> None:
     elsewhere = Installed(folder).elsewhere
     elsewhere.mkdir()
     done = subprocess.run([str(venv / "bin" / "shape-grading"), *RUN], cwd=elsewhere, env=env,
-                          capture_output=True, text=True, timeout=1800)
+                          capture_output=True, text=True, timeout=1800, umask=UMASK)
     ran = time.perf_counter()
     (folder / "run.json").write_text(json.dumps({
         "returncode": done.returncode, "stdout": done.stdout, "stderr": done.stderr,
         "linked_distributions": linked, "pip_check": check,
+        "modes": {str(f.relative_to(elsewhere / "q")): stat.S_IMODE(f.stat().st_mode)
+                  for f in (elsewhere / "q").rglob("*") if f.is_file()},
         "seconds": {"wheel": built - began, "venv and install": installed - built,
                     "run": ran - installed}}))

@@ -9,6 +9,7 @@ import trimesh
 import yaml
 
 import distortions
+from conftest import CountingPool
 from shape_grading.dataset import build as build_module
 from shape_grading.dataset.build import JOURNAL, build_dataset, prepare_reference, stream_seed
 from shape_grading.cli import main as cli_main
@@ -126,12 +127,15 @@ def test_rerun_redoes_only_changed_or_damaged_meshes(quick_dataset, tmp_path, mo
     assert new["bone_whiteNoise_3"]["sha256"] != _records(quick_dataset)["bone_whiteNoise_3"]["sha256"]
 
 
-def test_mesh_option_adds_a_user_object_used_as_is(tmp_path):
+def test_mesh_option_adds_a_user_object_used_as_is(tmp_path, counted_pools):
     ball = trimesh.creation.icosphere(subdivisions=3)  # 1280 faces
     src = tmp_path / "ball.obj"
     ball.export(src)
     out = tmp_path / "user"
-    build_dataset(out, profile="default", objects=[], extra_meshes={"ball": src}, progress=False)
+    given = CountingPool(max_workers=2)  # as ``run`` passes its one pool
+    build_dataset(out, profile="default", objects=[], extra_meshes={"ball": src}, progress=False,
+                  jobs=2, pool=given)
+    assert counted_pools == [] and given.tasks == ["labelled_call"] * 29  # no pool of its own
     ds = Dataset(out)
     assert ds.objects == ["ball"] and len(ds.meshes) == 28
     ref = ds.reference("ball")

@@ -9,8 +9,6 @@ import numpy as np
 import trimesh
 
 from metrics.raster import BACKGROUND, camera_for, render
-from shape_grading.benchmark.report import report
-from test_report import _simulated_scores, tiny  # noqa: F401 - tiny is a fixture
 
 
 def _pin(up_axis: int) -> trimesh.Trimesh:
@@ -56,15 +54,14 @@ def test_the_bunny_sample_is_drawn_ears_up():
     assert top < 0.4 * bottom  # upside down, the wide body and feet would be at the top
 
 
-def test_every_figure_has_an_svg_twin_and_alt_text_and_kinds_get_a_figure(  # noqa: F811
-        tiny, tmp_path):
-    dataset, csv = tiny
-    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=2)
-    index = report(dataset, tmp_path / "report", csv, scores_csv, None, n_boot=20,
-                   progress=False)
+def test_every_figure_has_an_svg_twin_and_alt_text_and_kinds_get_a_figure(installed_quick_run):
+    """On the report of the installed wheel's ``run --profile quick``."""
+    assert installed_quick_run.log["returncode"] == 0, installed_quick_run.log["stderr"]
+    index = installed_quick_run.out / "report" / "index.html"
     figures = index.parent / "figures"
     pngs = sorted(figures.glob("*.png"))
-    assert "kinds_srocc.png" in {p.name for p in pngs}
+    assert {"kinds_srocc.png", "average_srocc.png", "weights.png",
+            "scatter_bone.png", "spectra_bone.png", "contact_bone.png"} <= {p.name for p in pngs}
     for png in pngs:
         svg = png.with_suffix(".svg")
         assert ET.parse(svg).getroot().tag.endswith("svg"), svg

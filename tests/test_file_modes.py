@@ -4,24 +4,9 @@ from __future__ import annotations
 import os
 import stat
 
-import pytest
-
+from installed_wheel import UMASK
 from metrics.spectrum_cache import SpectrumCache
-from shape_grading.dataset.build import build_dataset
 from shape_grading.fileio import write_text
-from shape_grading.benchmark.measure import measure
-from shape_grading.benchmark.report import report
-from shape_grading.study.scores import scores
-from shape_grading.study.simulate import simulate
-
-
-@pytest.fixture
-def umask_022():
-    previous = os.umask(0o022)
-    try:
-        yield
-    finally:
-        os.umask(previous)
 
 
 def _modes(root) -> dict[str, int]:
@@ -30,23 +15,22 @@ def _modes(root) -> dict[str, int]:
             for p in root.rglob("*") if p.is_file()}
 
 
-def test_a_real_build_measure_and_report_write_0644_files(tmp_path, umask_022):
-    dataset = build_dataset(tmp_path / "dataset", profile="quick", objects=["bone"],
-                            progress=False)
-    csv = measure(dataset, metrics="chamfer,saucd", jobs=1, samples=500, progress=False)
-    simulate(dataset, tmp_path / "sim.sqlite", 2, seed=1)
-    scores_csv = tmp_path / "human" / "human_scores.csv"
-    scores(tmp_path / "sim.sqlite", out=scores_csv.parent, dataset=dataset, bootstrap=0)
-    index = report(dataset, tmp_path / "report", csv, scores_csv, n_boot=0, progress=False)
-    modes = _modes(tmp_path)
+def test_a_whole_run_writes_0644_files_under_umask_022(installed_quick_run):
+    """The installed wheel's ``run --profile quick`` (build, measure with every default metric
+    and its spectrum cache, simulated judgments, scores, weights, report), run with umask 022;
+    the modes as they were when it ended."""
+    assert installed_quick_run.log["returncode"] == 0, installed_quick_run.log["stderr"]
+    assert UMASK == 0o022
+    modes = installed_quick_run.log["modes"]
     for must in ("dataset/dataset.json", "dataset/reference/bone.ply",
-                 "dataset/distorted/bone_whiteNoise_4.ply", "dataset/measure/metrics.csv",
-                 "dataset/measure/metrics.parquet", "human/human_scores.csv",
-                 "report/index.html", "report/tables/srocc.csv",
-                 "report/figures/contact_bone.png", "report/figures/average_srocc.png"):
+                 "dataset/distorted/bone_whiteNoise_4.ply", "measure/metrics.csv",
+                 "measure/metrics.parquet", "measure/knot_masses.csv",
+                 "simulated/judgments.sqlite", "human/human_scores.csv",
+                 "weights/weights.json", "run-state.json", "report/index.html",
+                 "report/tables/srocc.csv", "report/figures/contact_bone.png",
+                 "report/figures/average_srocc.png"):
         assert must in modes, must
     assert any(name.startswith("dataset/cache/spectra/") for name in modes)  # spectrum cache
-    assert index.is_file()
     wrong = {name: oct(mode) for name, mode in modes.items() if mode != 0o644}
     assert not wrong
 

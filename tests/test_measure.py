@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 import metrics
+from conftest import CountingPool
 from shape_grading import cli
 from shape_grading.errors import ShapeGradingError
 from shape_grading.executors import make_executor
@@ -119,9 +120,13 @@ def test_measure_all_metrics_on_quick_dataset_local_and_dask(installed_quick_run
     assert json.loads((csv.parent / "measure.json").read_text())["executor"] == "dask"
 
 
-def test_resume_keeps_finished_cells_and_recomputes_the_rest(quick_dataset, tmp_path):
+def test_resume_keeps_finished_cells_and_recomputes_the_rest(quick_dataset, tmp_path,
+                                                             counted_pools):
     data = small_copy(quick_dataset, tmp_path / "data")
-    csv = measure(data, metrics="chamfer,hausdorff", jobs=1, samples=2000, progress=False)
+    given = CountingPool(max_workers=2)  # as ``run`` passes its one pool
+    csv = measure(data, metrics="chamfer,hausdorff", jobs=2, samples=2000, progress=False,
+                  pool=given)
+    assert counted_pools == [] and len(given.tasks) == 3  # no pool of its own: one task a mesh
     full = pd.read_parquet(csv.with_suffix(".parquet"))
     assert len(full) == 6
     # a killed run: the table holds only some cells, one of them failed

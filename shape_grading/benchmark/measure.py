@@ -363,8 +363,11 @@ def run_tasks(tasks, pool, limit: int, on_result) -> None:
 
 def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local", scheduler=None,
             saucd_weights=None, ssfid_weights=None, samples=None, seed=DEFAULT_SEED,
-            cache_dir=None, progress=True) -> Path:
+            cache_dir=None, progress=True, pool=None) -> Path:
     """Measure a dataset folder; returns the path of the metrics CSV (see module docstring).
+
+    ``pool``: a running local executor of ``jobs`` workers to measure on (``run`` shares one
+    between its steps) instead of starting one.
 
     Metric settings: the metrics' defaults, under those of the dataset's manifest profile (its
     ``measure`` entry: ``samples`` and per-metric options), under ``samples`` when given.
@@ -427,7 +430,8 @@ def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local
         if knots is not None:
             knot_rows[(rec.object, rec.kind, rec.level)] = knots
 
-    run_resumable(tasks, record, write, executor, jobs, scheduler, "measure", "mesh", progress)
+    run_resumable(tasks, record, write, executor, jobs, scheduler, "measure", "mesh", progress,
+                  pool)
     return csv
 
 
@@ -478,7 +482,7 @@ def run_record(names, settings, cache_dir, executor, scheduler, jobs, table, nou
 
 
 def run_resumable(tasks, record, write, executor="local", jobs=None, scheduler=None,
-                  desc="run", unit="task", progress=True) -> None:
+                  desc="run", unit="task", progress=True, pool=None) -> None:
     """:func:`run_tasks` with a progress bar: ``record(task, result)`` stores each result as it
     arrives, ``write(complete)`` rewrites the tables first (so they and their settings agree
     before any new cell lands), every few seconds, when interrupted, and at the end."""
@@ -500,8 +504,8 @@ def run_resumable(tasks, record, write, executor="local", jobs=None, scheduler=N
     # and table rewrites arrive as work finishes); Dask schedules the whole run itself
     limit = len(tasks) if executor == "dask" else 2 * (jobs or default_jobs())
     try:
-        with make_executor(executor, jobs, scheduler) as pool:
-            run_tasks(tasks, pool, limit, on_result)
+        with make_executor(executor, jobs, scheduler, pool) as running:
+            run_tasks(tasks, running, limit, on_result)
     except BaseException:  # interrupted or failed: keep what is finished
         write(complete=False)
         raise

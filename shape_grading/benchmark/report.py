@@ -170,16 +170,16 @@ def _paired_tests(bench: Benchmark, tidy: pd.DataFrame) -> pd.DataFrame:
 
 def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: int = 1000,
            seed: int = 0, contact_sheets: bool = True, progress: bool = True,
-           draw: bool = True, allow_missing: bool = False, jobs: int = 1) -> Path:
+           draw: bool = True, allow_missing: bool = False, jobs: int = 1, pool=None) -> Path:
     """Write the report into ``out``; return the path of its ``index.html``.
 
     ``draw=False`` skips every figure (tables and page only); ``contact_sheets=False`` only the
     rendered contact sheets; ``allow_missing`` averages over the objects that have scores;
     ``jobs``: worker processes that draw the objects' figures while the tables are computed
-    (1 = all in this process, one after another).
+    (1 = all in this process, one after another), or a running executor ``pool`` to draw on.
     """
-    with local_executor(jobs) as pool:
-        return _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed,
+    with local_executor(jobs, pool) as running:
+        return _write_report(running, dataset, out, measure, scores, weights_dir, n_boot, seed,
                              contact_sheets, progress, draw, allow_missing)
 
 

@@ -28,8 +28,7 @@ import contextlib
 import hashlib
 import json
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures import Executor, as_completed
 from pathlib import Path
 from typing import Iterable, Mapping
 
@@ -42,7 +41,7 @@ from distortions.resample import decimate
 
 from .reader import FORMAT, mesh_name
 from ..errors import ShapeGradingError
-from ..executors import fresh_processes
+from ..executors import fresh_processes, local_executor
 from ..fileio import sha256_file, write_json
 from .manifest import ManifestError, ObjectSpec, Recipe, resolve
 from ..meshio import load_mesh, save_ply, validate
@@ -175,7 +174,7 @@ def _still_valid(out: Path, rec: dict | None, key: str) -> bool:
     return path.is_file() and sha256_file(path) == rec.get("sha256")
 
 
-def _run(pool: ProcessPoolExecutor | None, calls: list[tuple], on_done, desc: str, progress: bool) -> None:
+def _run(pool: Executor | None, calls: list[tuple], on_done, desc: str, progress: bool) -> None:
     """Run ``fn(*args)`` for each ``(label, fn, args)``; ``on_done(label, result)`` as each ends."""
     bar = tqdm(total=len(calls), desc=desc, unit="mesh", file=sys.stderr, disable=not progress)
     try:
@@ -218,12 +217,14 @@ def build_dataset(
     extra_meshes: Mapping[str, str | Path] | Iterable[tuple[str, str | Path]] | None = None,
     jobs: int = 1,
     progress: bool = True,
+    pool: Executor | None = None,
 ) -> Path:
     """Build (or finish building) the dataset of ``profile`` into ``out``; return ``out``.
 
     The manifest and every input file are checked first (``ManifestError``); then every reference
     is prepared and must pass the quality gates (``QualityError``) before anything is written;
-    then the 28 distorted meshes per object. ``jobs > 1`` uses a process pool with the same result.
+    then the 28 distorted meshes per object. ``jobs > 1`` uses a process pool (or ``pool``, a
+    running executor of ``jobs`` workers) with the same result.
     """
     recipe = resolve(manifest, profile, objects, extra_meshes)
     if jobs < 1:
@@ -244,8 +245,9 @@ def build_dataset(
         calls = [(rel, fn_args[0], fn_args[1:]) for rel, (_, fn_args) in todo.items()]
         _run(pool, calls, lambda rel, res: on_done({**todo[rel][0], **res}), stage, progress)
 
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) if jobs > 1 else None
-    try:
+    with contextlib.ExitStack() as stack:
+        if pool is None and jobs > 1:
+            pool = stack.enter_context(local_executor(jobs))
         prepared: dict[str, dict] = {}
         references = _reference_work(out, recipe, software, previous, done)
         specs = [spec for record, (_, spec) in references.values()]
@@ -259,9 +261,6 @@ def build_dataset(
             save_ply(trimesh.Trimesh(vertices, faces, process=False), out / rel)
             finish({**record, "sha256": sha256_file(out / rel)})
         run("distorted", _distorted_work(out, recipe, software, previous, done), finish, pool)
-    finally:
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
 
     info = _dataset_info(recipe, software, done, gate_warnings)
     for warning in info["warnings"]:

@@ -192,11 +192,12 @@ def careless(store: JudgmentStore, sessions: list[dict], max_catch_failures: int
 def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | None = None,
                    bootstrap: int = BOOTSTRAP, seed: int = 0,
                    max_catch_failures: int = MAX_CATCH_FAILURES,
-                   min_response_ms: float | None = None, jobs: int = 1) -> Scores:
+                   min_response_ms: float | None = None, jobs: int = 1, pool=None) -> Scores:
     """Screen the store's complete sessions and aggregate them into per-mesh scores.
 
-    ``jobs``: worker processes for the objects' bootstrap fits (1 = in this process); each object
-    has its own random stream, so the scores do not depend on ``jobs``."""
+    ``jobs``: worker processes for the objects' bootstrap fits (1 = in this process), or a
+    running executor ``pool`` to fit on; each object has its own random stream, so the scores
+    depend on neither."""
     if max_error is not None and not (math.isfinite(max_error) and max_error >= 0):
         raise ShapeGradingError(f"--max-error must be a non-negative number, got {max_error}")
     if max_catch_failures < 0:
@@ -225,15 +226,15 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
     rejected, figures = careless(store, [s for s in sessions if s["id"] not in status],
                                  max_catch_failures, min_response_ms)
     status.update(rejected)
-    pool = [s for s in sessions if s["id"] not in status]
-    if not pool:
+    screened = [s for s in sessions if s["id"] not in status]
+    if not screened:
         raise ShapeGradingError(f"{store.path}: no complete sessions to score "
                                 f"({len(sessions)} sessions in total)")
     nulls: dict[tuple[int, int], np.ndarray] = {}
     rows, per_session, objects_info, verdicts = [], [], {}, {}
     fitting = []   # (object, meshes, kept points, observers, per-session wins) to fit
-    for obj in [o for o in object_order if any(s["object"] == o for s in pool)]:
-        group = [s for s in pool if s["object"] == obj]
+    for obj in [o for o in object_order if any(s["object"] == o for s in screened)]:
+        group = [s for s in screened if s["object"] == obj]
         meshes = sorted(group[0]["stimuli"], key=lambda m: split_mesh_name(obj, m))
         for s in group:
             if sorted(s["stimuli"]) != sorted(meshes):
@@ -279,8 +280,8 @@ def compute_scores(store: JudgmentStore, dataset_dir=None, max_error: float | No
                 wins[n, index[j["winner"]], index[loser]] += 1
         fitting.append((obj, meshes, kept_points, observers, wins))
         objects_info[obj]["sessions_with_choices"] = len(played)
-    with local_executor(jobs) as pool:     # the bootstrap fits dominate: one object per task
-        fits = [pool.submit(fit_with_bootstrap, wins, bootstrap,
+    with local_executor(jobs, pool) as running:  # the bootstrap fits dominate: an object a task
+        fits = [running.submit(fit_with_bootstrap, wins, bootstrap,
                             np.random.default_rng(_object_seed(seed, obj)))
                 for obj, _, _, _, wins in fitting]
         for (obj, meshes, kept_points, observers, _), future in zip(fitting, fits):
@@ -374,7 +375,7 @@ def write_scores(result: Scores, out_dir) -> list[Path]:
 
 def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed=0,
            import_subjects=None, export_subjects=None, max_catch_failures=MAX_CATCH_FAILURES,
-           min_response_ms=None, jobs=1) -> Scores:
+           min_response_ms=None, jobs=1, pool=None) -> Scores:
     """The ``scores`` command as a function; ``out`` defaults to ``{db folder}/human``.
 
     ``db`` must exist (a mistyped path is refused, not created) unless ``import_subjects`` fills it.
@@ -386,7 +387,7 @@ def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed
     if import_subjects is not None:
         subjects.import_subjects(store, import_subjects)
     result = compute_scores(store, dataset, max_error, bootstrap, seed, max_catch_failures,
-                            min_response_ms, jobs)
+                            min_response_ms, jobs, pool)
     write_scores(result, Path(db).parent / "human" if out is None else out)
     if export_subjects is not None:
         subjects.export_subjects(store, export_subjects, result.verdicts)
