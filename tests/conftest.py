@@ -19,7 +19,7 @@ from shape_grading.dataset.manifest import resolve
 # Slowest first, so that no long test starts near the end while the other worker idles: the
 # tests of the session's installed run (one xdist group: one worker, no waiting on the other's
 # lock; make test passes --dist loadgroup), then these (node-id endings, slowest first).
-SLOW_FIRST = ["test_build_determinism.py::test_default_references_do_not_depend_on_threads_or_load",
+SLOW_FIRST = ["test_build_determinism.py::test_default_references_do_not_depend_on_threads_process_or_load",
               "test_quality.py::test_accept_lets_the_failed_gates_through_with_warnings",
               "test_study_browser.py::test_whole_session_by_clicking",
               "test_run.py::test_run_prefers_a_judgment_database_then_the_datasets_human_scores",
