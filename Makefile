@@ -37,9 +37,11 @@ demo: $(STAMP)
 
 # Two pytest workers on two cores: one BLAS thread each, or they oversubscribe the machine;
 # loadgroup keeps the tests of the one installed-wheel run on one worker (tests/conftest.py).
+# The plugins are named, not autoloaded: for an autoloaded plugin pytest assertion-rewrites every
+# module of its distribution (all of hypothesis and anyio), in every worker, about 1.7 s of CPU.
 test: $(STAMP) browser
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 -q \
-	  --dist loadgroup
+	PYTEST_DISABLE_PLUGIN_AUTOLOAD=1 OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
+	  $(BIN)/python -m pytest -p xdist -p _hypothesis_pytestplugin -n 2 -q --dist loadgroup
 
 # Every benchmark (benchmarks/bench_*.py) in turn, then one summary (also in $(OUT)/bench/summary.md).
 bench: $(STAMP)

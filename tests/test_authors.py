@@ -29,9 +29,12 @@ def fixture_spectrum(path: str, operator: str):
     return compute_spectrum((mesh.vertices, mesh.faces), operator, convention="authors")
 
 
-@functools.lru_cache(maxsize=1)
-def fixture_values() -> pd.DataFrame:
+@functools.lru_cache(maxsize=None)
+def fixture_values(operator: str) -> pd.DataFrame:
+    """The fixture's rows of ``operator`` (their name for it) with our value and the difference
+    (per operator: an xdist worker computes only the spectra its tests need)."""
     table = pd.read_csv(FIXTURE / "values.csv")
+    table = table[table["operator"] == operator].reset_index(drop=True)
     table["ours"] = [saucd_from_spectra(
         fixture_spectrum(str(FIXTURE / "distorted" / f"{r.mesh}.ply"), OPERATOR[r.operator]),
         fixture_spectrum(str(FIXTURE / "reference" / f"{r.reference}.ply"), OPERATOR[r.operator]))
@@ -44,8 +47,8 @@ def fixture_values() -> pd.DataFrame:
 def test_single_component_meshes_match_the_authors_code(operator):
     """Issue 10's must-show: |ours − authors_float64| ≤ 1e-4 wherever the method defines the
     value (one component: no repeated eigenvalue whose basis the solver would choose)."""
-    table = fixture_values()
-    single = table[(table["operator"] == operator) & (table["components"] == 1)]
+    table = fixture_values(operator)
+    single = table[table["components"] == 1]
     assert len(single) == 47
     print(f"\n{operator}, {len(single)} single-component meshes: |ours - authors_float64| max "
           f"{single['difference'].max():.2e}, median {single['difference'].median():.2e}")
@@ -58,8 +61,8 @@ def test_several_component_meshes_are_reported(operator, record_property):
     amplitudes depend on the basis their solver picked; ours share the eigenspace energy. The
     differences are printed and recorded, and stay within what the float32/float64 runs of their
     own code disagree by on these meshes."""
-    table = fixture_values()
-    multi = table[(table["operator"] == operator) & (table["components"] > 1)]
+    table = fixture_values(operator)
+    multi = table[table["components"] > 1]
     assert len(multi) == 9 and multi["ours"].between(0, 2).all()
     lines = [f"{r.mesh} ({r.components} components): ours {r.ours:.4f}, authors "
              f"{r.authors_float64:.4f}, difference {r.difference:.4f}" for r in multi.itertuples()]
