@@ -230,7 +230,7 @@ def test_frame_rate_with_three_50k_face_meshes(browser, tmp_path):
         drawn = page.evaluate(COUNT_DRAWN, VIEWS)
         assert all(c["drawn"] > 0.03 * c["total"] for c in drawn), drawn
         f0, t0 = page.evaluate("() => [window.studyTurntable.frames, performance.now()]")
-        page.wait_for_timeout(2000)
+        page.wait_for_timeout(1000)  # SwiftShader draws on both cores: a second is enough
         f1, t1 = page.evaluate("() => [window.studyTurntable.frames, performance.now()]")
         page.close()
     fps = (f1 - f0) / ((t1 - t0) / 1000)
