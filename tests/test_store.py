@@ -60,6 +60,30 @@ def test_complete_session_through_the_store(store, tmp_path):
     assert again.schema_version() == SCHEMA_VERSION
 
 
+def test_a_choice_replays_no_history_unless_another_writer_added_one(store, tmp_path,
+                                                                     monkeypatch):
+    """A store keeps the tournament it last replayed or recorded: a whole session recorded through
+    it replays nothing (one tournament step per choice, not one per stored judgment), and a
+    choice another store (another process) added in between is seen: that store's pair is
+    refused here, the next one accepted, and the points are those of a full replay."""
+    steps = []
+    original = SwissTournament.record
+    monkeypatch.setattr(SwissTournament, "record",
+                        lambda self, pair, winner: steps.append(1) or original(self, pair, winner))
+    subject = store.add_subject(label="ann")
+    sid = store.start_session(subject, "cow", NAMES, seed=4)
+    t = play(store, sid, np.random.default_rng(0), until=30)
+    assert len(steps) == 30
+    other = JudgmentStore(tmp_path / "j.sqlite")
+    pair = other.tournament(sid).pending()[0]
+    other.record(sid, pair, pair[0])
+    with pytest.raises(TournamentError, match="already judged"):
+        store.record(sid, pair, pair[1])    # this store's own copy is stale: it replays
+    t = play(store, sid, np.random.default_rng(1))
+    assert t.complete and len(t.history) == 84
+    assert JudgmentStore(tmp_path / "j.sqlite").tournament(sid).to_dict() == t.to_dict()
+
+
 def test_bad_records_are_refused_and_leave_the_database_unchanged(store):
     subject = store.add_subject()
     sid = store.start_session(subject, "cow", NAMES, seed=2)

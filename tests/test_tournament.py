@@ -210,3 +210,27 @@ def test_each_round_accepts_exactly_its_own_pairs(design):
     assert len(t.history) == designs.budget(len(NAMES), 6) and t.pairs() == []
     with pytest.raises(TournamentError, match="complete"):
         t.check(previous[0], previous[0][0])
+
+
+@pytest.mark.parametrize("design", designs.DESIGNS)
+def test_a_copy_is_independent_and_continues_alike(design):
+    """Choices recorded into a copy (mid-round, then across rounds) leave the original as it was;
+    the same choices then give both the same state."""
+    t = designs.get(design).Session(NAMES, rounds=6, seed=5)
+    rng = np.random.default_rng(1)
+    for _ in range(20):   # into round 2, part-way
+        pair = t.pending()[0]
+        t.record(pair, pair[rng.integers(2)])
+    before = t.to_dict()
+    twin = t.copy()
+    assert type(twin) is type(t) and twin.to_dict() == before
+    choices = []
+    while not twin.complete:
+        pair = twin.pending()[0]
+        choices.append((pair, pair[rng.integers(2)]))
+        twin.record(*choices[-1])
+    assert t.to_dict() == before and t.pending() == designs.get(design).Session.from_dict(
+        before).pending()
+    for pair, winner in choices:
+        t.record(pair, winner)
+    assert t.to_dict() == twin.to_dict()

@@ -42,6 +42,7 @@ local date and time, without offset). ``response_ms`` is in milliseconds.
 """
 from __future__ import annotations
 
+import collections
 import contextlib
 import datetime as _dt
 import errno
@@ -64,6 +65,7 @@ from .tournament import SwissTournament, TournamentError
 SCHEMA_VERSION = 4
 RENDERS = ("diffuse", "mid", "specular")
 BUSY_TIMEOUT_MS = 30_000
+KNOWN_SESSIONS = 256  # sessions whose replayed tournament a store keeps (most recently used)
 
 # Version 1: the first layout (no demographics, render, rounds, positions or imports).
 _SCHEMA_V1 = """
@@ -194,6 +196,11 @@ class JudgmentStore:
             raise StoreError(f"{self.path}: not a file")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
+        # session id -> (its stored state's key, tournament): a choice replays no history when
+        # the database still holds what this store last replayed or recorded (_replay)
+        self._known: collections.OrderedDict[int, tuple[tuple, SwissTournament]] = \
+            collections.OrderedDict()
+        self._known_lock = threading.Lock()
         self._upgrade()
 
     # ---- connections and transactions ---------------------------------------------------
@@ -437,10 +444,28 @@ class JudgmentStore:
         return row
 
     def _replay(self, con: sqlite3.Connection, session_id: int) -> SwissTournament:
+        return self._replayed(con, session_id)[0]
+
+    def _replayed(self, con: sqlite3.Connection,
+                  session_id: int) -> tuple[SwissTournament, tuple]:
+        """The session's tournament rebuilt from its stored judgments, and the key of that stored
+        state: the session's fields, how many judgments and the last position. Judgments are only
+        ever appended, so when the key is the one this store last saw, the tournament it kept
+        then is the same state and is copied instead of replayed (another process's choice
+        changes the count: replayed again)."""
         row = self._session_row(con, session_id)
         if row["status"] == "imported":
             raise TournamentError(f"session {session_id} was imported with final points only; "
                                   "it has no tournament to replay or continue")
+        count, last = con.execute("SELECT COUNT(*), MAX(position) FROM judgments"
+                                  " WHERE session_id = ?", (session_id,)).fetchone()
+        key = (row["design"], row["stimuli"], row["rounds"], row["seed"], row["created"],
+               count, last)
+        with self._known_lock:
+            known = self._known.get(session_id)
+            if known is not None and known[0] == key:
+                self._known.move_to_end(session_id)
+                return known[1].copy(), key
         session = designs.get(row["design"]).Session
         t = session(json.loads(row["stimuli"]), rounds=row["rounds"], seed=row["seed"])
         for j in con.execute("SELECT round, mesh_a, mesh_b, winner FROM judgments"
@@ -449,7 +474,16 @@ class JudgmentStore:
                 raise StoreError(f"{self.path}: session {session_id}: stored judgment for round "
                                  f"{j['round']} where round {t.round} was expected")
             t.record((j["mesh_a"], j["mesh_b"]), j["winner"])
-        return t
+        self._keep(session_id, key, t)
+        return t, key
+
+    def _keep(self, session_id: int, key: tuple, t: SwissTournament) -> None:
+        """Remember a copy of ``t`` as the state stored under ``key`` (the last KNOWN_SESSIONS)."""
+        with self._known_lock:
+            self._known[session_id] = (key, t.copy())
+            self._known.move_to_end(session_id)
+            while len(self._known) > KNOWN_SESSIONS:
+                self._known.popitem(last=False)
 
     def tournament(self, session_id: int) -> SwissTournament:
         """The session's tournament, rebuilt from its stored judgments."""
@@ -473,12 +507,13 @@ class JudgmentStore:
                 raise TournamentError(f"response_ms must be a non-negative number of "
                                       f"milliseconds, got {response_ms!r}")
         with self._write() as con:
-            t = self._replay(con, session_id)
+            t, key = self._replayed(con, session_id)
             a, b = t.check(pair, winner)
             rnd, position = t.round, len(t.history)
             t.record((a, b), winner)
             self.insert_judgment(con, session_id, rnd, position, (a, b), winner, response_ms,
                                  t.complete)
+        self._keep(session_id, key[:-2] + (key[-2] + 1, position), t)  # committed: now stored
         return t
 
     @staticmethod

@@ -17,6 +17,7 @@ judged in any order; the next round is drawn once every pair of the current one 
 """
 from __future__ import annotations
 
+from copy import copy as _shallow
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -131,6 +132,15 @@ class SwissTournament:
         self.order = tuple(sorted(self.order, key=self.points.__getitem__))
         self.round += 1
         self._judged = {}
+
+    def copy(self) -> "SwissTournament":
+        """An independent copy (same class): choices recorded into one leave the other as it was.
+        What a choice changes in place (points, history, the round's choices) is copied; every
+        other attribute is only ever replaced, never changed in place, so it is shared."""
+        twin = _shallow(self)
+        twin.points, twin.history = dict(self.points), list(self.history)
+        twin._judged = dict(self._judged)
+        return twin
 
     # ---- persistence ---------------------------------------------------------------------
     def to_dict(self) -> dict:
