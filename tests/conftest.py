@@ -14,6 +14,7 @@ import trimesh
 
 from shape_grading.dataset.build import build_dataset, prepare_reference
 from shape_grading.dataset.manifest import resolve
+from shape_grading.executors import InlineExecutor
 
 
 # Slowest first, so that no long test starts near the end while the other worker idles: the
@@ -86,20 +87,15 @@ def quick_references(quick_recipe) -> dict[str, trimesh.Trimesh]:
     return {spec.name: prepare_reference(spec)[0] for spec in quick_recipe.objects}
 
 
-class CountingPool:
+class CountingPool(InlineExecutor):
     """Stands in for a process pool: runs each task at once in this process and names it."""
 
     def __init__(self, max_workers=None, **_):
-        from shape_grading.executors import InlineExecutor
-
-        self.jobs, self.tasks, self._inline = max_workers, [], InlineExecutor()
+        self.jobs, self.tasks = max_workers, []
 
     def submit(self, fn, /, *args, **kwargs):
         self.tasks.append(fn.__name__)
-        return self._inline.submit(fn, *args, **kwargs)
-
-    def shutdown(self, wait=True, cancel_futures=False):
-        pass
+        return super().submit(fn, *args, **kwargs)
 
 
 @pytest.fixture

@@ -38,6 +38,12 @@ def clean_env() -> dict:
     return env
 
 
+def file_modes(root: Path) -> dict[str, int]:
+    """Relative path → permission bits of every file under ``root``."""
+    return {str(p.relative_to(root)): stat.S_IMODE(p.stat().st_mode)
+            for p in root.rglob("*") if p.is_file()}
+
+
 def run(cmd, cwd, env, timeout):
     done = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=timeout)
@@ -132,7 +138,6 @@ def make(folder: Path) -> None:
     (folder / "run.json").write_text(json.dumps({
         "returncode": done.returncode, "stdout": done.stdout, "stderr": done.stderr,
         "linked_distributions": linked, "pip_check": check,
-        "modes": {str(f.relative_to(elsewhere / "q")): stat.S_IMODE(f.stat().st_mode)
-                  for f in (elsewhere / "q").rglob("*") if f.is_file()},
+        "modes": file_modes(Installed(folder).out),
         "seconds": {"wheel": built - began, "venv and install": installed - built,
                     "run": ran - installed}}))

@@ -2,17 +2,10 @@
 from __future__ import annotations
 
 import os
-import stat
 
-from installed_wheel import UMASK
+from installed_wheel import UMASK, file_modes
 from metrics.spectrum_cache import SpectrumCache
 from shape_grading.fileio import write_text
-
-
-def _modes(root) -> dict[str, int]:
-    """Relative path → permission bits of every file under ``root``."""
-    return {str(p.relative_to(root)): stat.S_IMODE(p.stat().st_mode)
-            for p in root.rglob("*") if p.is_file()}
 
 
 def test_a_whole_run_writes_0644_files_under_umask_022(installed_quick_run):
@@ -43,7 +36,7 @@ def test_the_atomic_writer_and_the_spectrum_cache_follow_the_umask(tmp_path, tin
         cache.get_or_compute(tiny_mesh)
     finally:
         os.umask(previous)
-    modes = _modes(tmp_path)
+    modes = file_modes(tmp_path)
     assert modes.pop("a.txt") == 0o640
     # the one spectrum entry and the one solved block, no temporary file left
     assert sorted(name.count("/") for name in modes) == [1, 2]

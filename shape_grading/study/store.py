@@ -197,7 +197,7 @@ class JudgmentStore:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
         # session id -> (its stored state's key, tournament): a choice replays no history when
-        # the database still holds what this store last replayed or recorded (_replay)
+        # the database still holds what this store last replayed or recorded (_replayed)
         self._known: collections.OrderedDict[int, tuple[tuple, SwissTournament]] = \
             collections.OrderedDict()
         self._known_lock = threading.Lock()

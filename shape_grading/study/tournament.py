@@ -76,8 +76,8 @@ class SwissTournament:
         return [(o[i], o[i + 1]) for i in range(0, len(o) - 1, 2)]
 
     def _pair_index(self) -> dict[frozenset, tuple[str, str]]:
-        """The current round's pairs by their unordered key, made once per round (a store
-        replays a session's whole history on every choice)."""
+        """The current round's pairs by their unordered key, made once per round (replaying a
+        stored session checks every one of its choices)."""
         if self._indexed[0] != self.round:
             self._indexed = (self.round, {frozenset(p): p for p in self.pairs()})
         return self._indexed[1]
