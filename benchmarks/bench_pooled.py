@@ -2,13 +2,14 @@
 
 ``kendall_rows`` compares all pairs of a chunk of rows at once (O(n²) per row, in numpy) up to
 ``DENSE_KENDALL_MAX`` columns and calls scipy's O(n log n) ``kendalltau`` once per row above;
-the pooled bootstrap computes tau-b from each stimulus's count in the resample with three
-matrix products (``pooled.resampled_kendall``) up to ``COUNTS_KENDALL_MAX`` stimuli. This
+the pooled bootstrap computes tau-b from each stimulus's count in the resample (its weight) with
+three matrix products (``pooled.resampled_kendall``) up to ``COUNTS_KENDALL_MAX`` stimuli. This
 prints, for several n, the seconds of 1,000 resamples each way, side by side in this process,
 and their ratios, so the thresholds can be checked on the machine at hand; then the SROCC of resamples with ranks by sorting each
 resample (``spearman_rows``) against ranks from counts (``pooled.resampled_ranks``); then one
 pooled table the size of the largest pooled group of a published study (12,000 stimuli of 100
-objects, one metric, 1,000 resamples).
+objects, one metric, 1,000 resamples), with each bootstrap unit (objects, stimuli within
+objects).
 
 Usage: python benchmarks/bench_pooled.py [--resamples 1000]
 """
@@ -54,7 +55,8 @@ def main(argv=None) -> int:
         idx = rng.integers(0, n, (args.resamples, n))
         dense = _seconds(lambda: _dense(x[idx], y[idx])) if n <= 800 else float("nan")
         rows = _seconds(lambda: correlation._kendall_sorted_rows(x[idx], y[idx]))
-        counts = _seconds(lambda: pooled_module.resampled_kendall(x, y, idx))
+        w = pooled_module.counts(idx, n)
+        counts = _seconds(lambda: pooled_module.resampled_kendall(x, y, w))
         print(f"{n:>6} {dense:>10.3f} {rows:>11.3f} {counts:>8.3f} {dense / rows:>12.2f} "
               f"{rows / counts:>13.2f}")
     n = 12000
@@ -62,19 +64,22 @@ def main(argv=None) -> int:
     y = x + rng.normal(size=n)
     idx = rng.integers(0, n, (200, n))
     sorting = _seconds(lambda: correlation.spearman_rows(x[idx], y[idx]))
-    counting = _seconds(lambda: correlation.pearson_rows(pooled_module.resampled_ranks(x, idx),
-                                                         pooled_module.resampled_ranks(y, idx)))
+    w = pooled_module.counts(idx, n)
+    counting = _seconds(lambda: pooled_module.weighted_pearson(
+        pooled_module.resampled_ranks(x, w), pooled_module.resampled_ranks(y, w), w))
     print(f"SROCC of 200 resamples of {n}: ranks by sorting {sorting:.2f} s, by counting "
           f"{counting:.2f} s, ratio {sorting / counting:.2f}")
     n_objects, per_object = 100, 120
     stimuli = pd.DataFrame({
         "metric": "m", "object": np.repeat([f"o{i}" for i in range(n_objects)], per_object),
-        "kind": "k", "level": 1, "goodness": rng.normal(size=n_objects * per_object)})
+        "kind": "k", "level": 1, "condition": "",
+        "goodness": rng.normal(size=n_objects * per_object)})
     stimuli["human"] = stimuli["goodness"] + rng.normal(size=len(stimuli))
-    seconds = _seconds(lambda: pooled(stimuli, [Group(ALL, lambda t: np.ones(len(t), bool))],
-                                      n_boot=args.resamples))
-    print(f"pooled table, {len(stimuli)} stimuli of {n_objects} objects, one metric, "
-          f"{args.resamples} resamples: {seconds:.1f} s")
+    for unit in pooled_module.UNITS:
+        seconds = _seconds(lambda: pooled(stimuli, [Group(ALL, lambda t: np.ones(len(t), bool))],
+                                          n_boot=args.resamples, unit=unit))
+        print(f"pooled table, {len(stimuli)} stimuli of {n_objects} objects, one metric, "
+              f"{args.resamples} resamples of the {unit}: {seconds:.1f} s")
     return 0
 
 

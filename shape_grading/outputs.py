@@ -47,6 +47,8 @@ def pipeline_path(dataset, relative) -> Path:
 
 MEASURE_COLUMNS = ["object", "kind", "level", "metric", "value", "seconds", "error"]
 HUMAN_COLUMNS = ["object", "kind", "level", "miu"]
+CONDITION = "condition"   # optional column of human_scores.csv: the row's viewing condition
+REFERENCE_LEVEL = 0       # the level of a reference stimulus (the reference itself, rated)
 
 
 def recorded_directions(info: dict) -> dict[str, bool]:
@@ -104,11 +106,13 @@ def numeric_columns(table: pd.DataFrame, columns, path) -> None:
         table[col] = converted
 
 
-def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
+def read_human_scores(path, references: bool = False) -> tuple[pd.DataFrame, dict]:
     """``human_scores.csv`` and its provenance (the ``human_scores.json`` sidecar, if any).
 
     The provenance dict always has ``observers``: "simulated observers" when any row (or the
-    sidecar) says so, else "human".
+    sidecar) says so, else "human". Rows of reference stimuli (level 0: the reference itself,
+    rated) are dropped unless ``references``. A ``condition`` column, when there is one, makes
+    each (mesh, condition) a row (:func:`average_conditions` gives one row per mesh).
     """
     path = Path(path)
     if not path.is_file():
@@ -121,7 +125,11 @@ def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
     if scores["level"].isna().any():
         raise ShapeGradingError(f"{path}: a row has no level")
     scores["level"] = scores["level"].astype(int)
+    if CONDITION in scores:
+        scores[CONDITION] = scores[CONDITION].astype(str)
     _refuse_duplicates(scores, path)
+    if not references:
+        scores = scores[scores["level"] != REFERENCE_LEVEL].reset_index(drop=True)
     sidecar = path.with_suffix(".json")
     info = {}
     if sidecar.is_file():
@@ -135,13 +143,30 @@ def read_human_scores(path) -> tuple[pd.DataFrame, dict]:
     return scores, info
 
 
+def average_conditions(scores: pd.DataFrame) -> pd.DataFrame:
+    """One row per mesh: ``miu`` and ``score`` averaged over its conditions (as ``--group-by``
+    averages rows), ``n_rows`` summed, ``n_conditions`` counted; unchanged without a
+    ``condition`` column."""
+    if CONDITION not in scores:
+        return scores
+    keys = ["object", "kind", "level"]
+    means = {c: "mean" for c in ("miu", "score") if c in scores}
+    first = {c: "first" for c in scores.columns if c not in (*keys, *means, CONDITION, "n_rows")}
+    agg = {**first, **means, **({"n_rows": "sum"} if "n_rows" in scores else {})}
+    out = scores.groupby(keys, sort=False).agg(agg)
+    out["n_conditions"] = scores.groupby(keys, sort=False)[CONDITION].nunique()
+    return out.reset_index()[[c for c in scores.columns if c != CONDITION] + ["n_conditions"]]
+
+
 def _refuse_duplicates(scores: pd.DataFrame, path) -> None:
     """ShapeGradingError naming the meshes scored twice and their rows (file line numbers)."""
-    keys = ["object", "kind", "level"]
+    keys = ["object", "kind", "level"] + ([CONDITION] if CONDITION in scores else [])
     twice = scores[scores.duplicated(keys, keep=False)]
     if twice.empty:
         return
-    groups = [f"{o}_{k}_{lv} (rows {', '.join(str(i + 2) for i in rows.index)})"
-              for (o, k, lv), rows in twice.groupby(keys, sort=False)]
+    groups = [f"{'_'.join(map(str, key[:3]))}"
+              + (f" in condition {key[3]}" if len(key) > 3 else "")
+              + f" (rows {', '.join(str(i + 2) for i in rows.index)})"
+              for key, rows in twice.groupby(keys, sort=False)]
     more = f" and {len(groups) - 3} more" if len(groups) > 3 else ""
     raise ShapeGradingError(f"{path}: duplicate score rows for {'; '.join(groups[:3])}{more}")

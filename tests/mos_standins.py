@@ -48,10 +48,11 @@ TABLES = ("Yana_TAP_2021_ACR-HR.csv", "Yana_TAP_2021_DSIS.csv", "Yana_TAP_2021_S
 REFERENCE, SIGNAL = "REF_OBJ_LOCATION", "SIGNAL_OBJ_LOCATION"
 
 
-def reference_mesh(name: str) -> trimesh.Trimesh:
-    """A bumpy, slightly stretched icosphere (642 vertices), its shape seeded by ``name``."""
+def reference_mesh(name: str, subdivisions: int = 2) -> trimesh.Trimesh:
+    """A bumpy, slightly stretched icosphere (162 vertices; 42 with ``subdivisions=1``), its
+    shape seeded by ``name``."""
     rng = np.random.default_rng(zlib.crc32(name.encode()))
-    sphere = trimesh.creation.icosphere(subdivisions=2)
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
     v = sphere.vertices
     a, phase = rng.uniform(2, 4, 3), rng.uniform(0, 2 * np.pi, 3)
     radius = 1 + 0.12 * np.sin(a[0] * v[:, 0] + phase[0]) * np.cos(a[1] * v[:, 1] + phase[1]) \

@@ -1,9 +1,11 @@
 """The pieces of ``import-scores`` one at a time: stimulus IDs split by a template or a regular
-expression, one table row parsed, and the lookups of a mesh value under ``--meshes``."""
+expression, one table row parsed (levels as numbers, Windows paths, a row rating its reference,
+a viewing condition), and the lookups of a mesh value under ``--meshes``."""
 import pytest
 
 from shape_grading.dataset.mesh_lookup import MeshLookup
-from shape_grading.dataset.score_rows import Mapping, MappingError, Row, RowParser
+from shape_grading.dataset.score_rows import (Mapping, MappingError, Row, RowParser,
+                                              level_number)
 from shape_grading.dataset.stimulus_ids import IdPattern, IdPatternError
 
 COLUMNS = {"reference": "REF", "distorted": "SIG", "score": "SCORE", "id_column": "ID"}
@@ -59,13 +61,13 @@ def test_a_row_parsed_from_its_id():
     parser = RowParser(Mapping(**COLUMNS, id_template="{object}_{kind}_{level}"))
     parsed, problems = parser.parse(_row())
     assert problems == []
-    assert (parsed.object, parsed.kind, parsed.level, parsed.score, parsed.stimulus) == (
-        "Aix", "QuantGeom", 1, 4.1, "Aix_QuantGeom_1")
+    assert (parsed.object, parsed.kind, parsed.level_value, parsed.level_text, parsed.score,
+            parsed.stimulus) == ("Aix", "QuantGeom", 1.0, "1", 4.1, "Aix_QuantGeom_1")
     assert parser.source("level") == ("the ID column 'ID' (template "
                                       "'{object}_{kind}_{level}')")
     parsed, _ = RowParser(Mapping(**COLUMNS, id_template="{object}_{kind}_L{level}")).parse(
         _row(ID="airplane_ds_L01"))
-    assert parsed.level == 1
+    assert (parsed.level_value, parsed.level_text) == (1.0, "01")
     parsed, _ = RowParser(Mapping(**COLUMNS, id_template="{object}_dec{dec}_qp{qp}")).parse(
         _row(ID="police_station_dec0.10_qp9"))
     assert (parsed.object, parsed.kind, parsed.params) == ("police_station", "unknown",
@@ -81,10 +83,69 @@ def test_every_problem_of_a_row_is_a_line_with_its_type():
         ("score outside the scale", "t.csv: row 2: score 7 is outside the scale 1..5"),
         ("bad object name", "t.csv: row 2: object name 'A ix' must be letters, digits, '.', "
          "'_', '+' or '-' (choose another with --object-column or the ID's {object})"),
-        ("level not an integer", "t.csv: row 2: level 'Geom' of ID 'A ix_Quant_Geom' is not an "
-         "integer")]
+        ("level without a number", "t.csv: row 2: level 'Geom' of ID 'A ix_Quant_Geom' has no "
+         "number: a level is a number or a text with one number in it (give the ID's {level} a "
+         "pattern to pick it)")]
     _, problems = parser.parse(_row(line=9, ID="Aix_Quant_1_2", SCORE="n.a."))
     assert [p.type for p in problems] == ["score not a number", "ID does not parse"]
+
+
+@pytest.mark.parametrize("text, value", [
+    ("3", 3.0), ("03", 3.0), ("3.0", 3.0), ("0.10", 0.1), ("-2", -2.0), ("1e-3", 0.001),
+    ("a05.0000", 5.0), ("p12.50", 12.5), ("Simp_p03.12", 3.12), ("L01", 1.0), ("i20", 20.0)])
+def test_a_level_is_a_number_or_a_text_with_one_number(text, value):
+    assert level_number(text) == (value, None)
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("Geom", "has no number"), ("Noise_f0.01_a05.0000", "has 2 numbers (0.01, 05.0000)"),
+    ("nan", "is not a finite number"), ("inf", "is not a finite number")])
+def test_a_level_without_one_number_is_refused_with_the_reason(text, reason):
+    assert level_number(text) == (None, reason)
+
+
+GEO = {"reference": "stimuli\\{basemesh}\\{basemesh}-ref.obj",
+       "distorted": "stimuli\\{basemesh}\\{basemesh}-{magnitude}.obj", "score": "JOD",
+       "object": "basemesh", "kind": "dst_type", "condition": "setting",
+       "id_column": "magnitude", "id_regex": r".+_(?P<level>[a-z][0-9.]+)"}
+
+
+def _geo(magnitude, kind="Noise_f0.01", setting="close_normal", jod="-1.5"):
+    return Row("JODPerMesh.csv", 3, {"basemesh": "BFA01", "dst_type": kind, "setting": setting,
+                                     "magnitude": magnitude, "JOD": jod})
+
+
+def test_a_geo_metric_row_windows_paths_a_magnitude_and_a_condition():
+    parser = RowParser(Mapping(**GEO))
+    parsed, problems = parser.parse(_geo("Noise_f0.01_a05.0000"))
+    assert problems == []
+    assert parsed.reference == "stimuli/BFA01/BFA01-ref.obj"
+    assert parsed.distorted == "stimuli/BFA01/BFA01-Noise_f0.01_a05.0000.obj"
+    assert (parsed.object, parsed.kind, parsed.level_value, parsed.level_text) == (
+        "BFA01", "Noise_f0.01", 5.0, "a05.0000")
+    assert (parsed.condition, parsed.score, parsed.names_reference) == ("close_normal", -1.5,
+                                                                        False)
+    # the reference, listed once per kind: its magnitude 'ref' need not parse
+    parsed, problems = parser.parse(_geo("ref", kind="Simp", jod="0"))
+    assert problems == [] and parsed.names_reference
+    assert (parsed.kind, parsed.level_value, parsed.level_text) == ("Simp", None, None)
+    # but a rated mesh's must, and a condition is named
+    _, problems = parser.parse(_geo("Noise_f0.01_x", setting=""))
+    assert [p.type for p in problems] == ["ID does not parse"]
+    _, problems = parser.parse(_geo("Noise_f0.01_a1", setting="all"))
+    assert [str(p) for p in problems] == [
+        "JODPerMesh.csv: row 3: condition 'all' of column 'setting': 'all' names every "
+        "condition pooled"]
+
+
+def test_a_hidden_reference_whose_id_parses_keeps_its_kind():
+    parser = RowParser(Mapping(**COLUMNS, id_template="{object}_{kind}_{level}"))
+    parsed, problems = parser.parse(_row(SIG="Aix/Aix_Ref_0.obj", ID="Aix_Ref_0"))
+    assert problems == [] and parsed.names_reference
+    assert (parsed.object, parsed.kind, parsed.level_value) == ("Aix", "Ref", None)
+    # an ID that gives the object must parse, even on a reference row
+    _, problems = parser.parse(_row(SIG="Aix/Aix_Ref_0.obj", ID="Aix-Ref"))
+    assert [p.type for p in problems] == ["ID does not parse"]
 
 
 def test_mappings_that_contradict_themselves_are_refused():

@@ -278,7 +278,8 @@ def test_without_levels_the_report_leaves_out_what_needs_them_and_says_why(tmp_p
     assert not (report_dir / "kinds.csv").exists()
     assert not (report_dir / "monotonicity.csv").exists()
     assert summary["imported_scores"]["levels"].startswith("none in the table")
-    assert summary["pooled"]["groups"] == [{"group": "all", "n": 8, "n_objects": 2}]
+    assert summary["pooled"]["groups"] == [{"condition": "", "group": "all", "n": 8,
+                                            "n_objects": 2}]
     # with levels (the coloured-mesh replica) both are written and nothing is omitted
     table, meshes = make_nehme2021(tmp_path / "levels")
     import_scores(table, meshes, tmp_path / "levels" / "ds", Mapping(

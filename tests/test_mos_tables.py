@@ -133,4 +133,4 @@ def test_a_mos_imported_as_lower_is_better_gets_the_direction_warning(standins, 
         "(higher is better), import it again without that flag.")
     assert summary["imported_scores"]["score_kind"] == "DMOS"
     assert summary["observers_provenance"]["line"].startswith(
-        "imported DMOS — 1 table (Yana_TAP_2021_ACR-HR.csv), 85 meshes of 5 objects scored")
+        "imported DMOS — 1 table (Yana_TAP_2021_ACR-HR.csv), 80 meshes of 5 objects scored")

@@ -40,7 +40,7 @@ from scipy.optimize import curve_fit
 from scipy.stats import kendalltau, rankdata
 
 from ..errors import ShapeGradingError
-from ..outputs import error_text, metric_directions
+from ..outputs import CONDITION, error_text, metric_directions
 from .metric_calls import NOT_APPLICABLE as MEASURE_NA  # measure's error prefix of an n/a cell
 
 CRITERIA = ("plcc", "srocc", "krocc", "plcc_logistic")
@@ -211,11 +211,13 @@ class _Cell:
     x: np.ndarray
     y: np.ndarray
     kinds: np.ndarray
-    keys: np.ndarray          # mesh keys "kind_level", aligned with x and y
+    keys: np.ndarray          # row keys "kind_level" ("kind_level@condition"), as x and y
     n_missing: int
     unavailable: str          # "" or the "unavailable: …" reason
-    n_not_applicable: int = 0  # meshes where the metric is not defined (measure's "n/a: …")
+    n_not_applicable: int = 0  # rows where the metric is not defined (measure's "n/a: …")
     not_applicable: str = ""   # "" or the first such reason, without the "n/a: " prefix
+    levels: np.ndarray | None = None      # the rows' levels, as x and y
+    conditions: np.ndarray | None = None  # the rows' conditions (None: scores without any)
 
     @property
     def undefined(self) -> str:
@@ -251,8 +253,9 @@ class Benchmark:
     """Correlations of every metric with the human scores, per object and on average.
 
     ``measure_table``: tidy (object, kind, level, metric, value, error); ``human_scores``:
-    (object, kind, level, miu); ``lower_is_better``: metric → bool (defaults to the metrics
-    registry).
+    (object, kind, level, miu), and optionally ``condition``: then every (mesh, condition) is a
+    row of the correlations, with the mesh's value (scores pooled over conditions);
+    ``lower_is_better``: metric → bool (defaults to the metrics registry).
     """
 
     def __init__(self, measure_table: pd.DataFrame, human_scores: pd.DataFrame,
@@ -275,29 +278,43 @@ class Benchmark:
         return metric_directions(self.metrics, given)
 
     def _cells(self, table: pd.DataFrame, human: pd.DataFrame) -> dict:
-        human = human.assign(key=human["kind"].astype(str) + "_" + human["level"].astype(str))
-        table = table.assign(key=table["kind"].astype(str) + "_" + table["level"].astype(str))
+        """(metric, object) → :class:`_Cell`: every scored row of the object (one per mesh, or
+        per mesh and condition when the scores have a ``condition`` column; a mesh's value
+        serves each of its conditions), then the measured meshes that have no score."""
+        conditioned = CONDITION in human.columns
+        human = human.assign(mesh=human["kind"].astype(str) + "_" + human["level"].astype(str))
+        human["key"] = human["mesh"] + ("@" + human[CONDITION].astype(str) if conditioned
+                                        else "")
+        table = table.assign(mesh=table["kind"].astype(str) + "_" + table["level"].astype(str))
         cells = {}
         for obj in self.objects:
-            h = human[human["object"] == obj].drop_duplicates("key").set_index("key")
+            h = human[human["object"] == obj].drop_duplicates("key")
+            scored = set(h["mesh"])
             t_obj = table[table["object"] == obj]
             for m in self.metrics:
-                t = t_obj[t_obj["metric"] == m].drop_duplicates("key").set_index("key")
-                keys = list(dict.fromkeys(list(h.index) + list(t.index)))
-                value = t["value"].reindex(keys).to_numpy(float)
-                score = h["miu"].reindex(keys).to_numpy(float)
+                t = t_obj[t_obj["metric"] == m].drop_duplicates("mesh").set_index("mesh")
+                extra = [k for k in t.index if k not in scored]
+                meshes = list(h["mesh"]) + extra
+                keys = np.array(list(h["key"]) + extra)
+                kinds = np.array(list(h["kind"].astype(str)) + list(t.loc[extra, "kind"]
+                                                                     .astype(str)))
+                levels = np.array(list(h["level"]) + list(t.loc[extra, "level"]), dtype=int)
+                conditions = (np.array(list(h[CONDITION]) + [""] * len(extra))
+                              if conditioned else None)
+                value = t["value"].reindex(meshes).to_numpy(float)
+                score = np.concatenate([h["miu"].to_numpy(float), np.full(len(extra), np.nan)])
                 ok = np.isfinite(value) & np.isfinite(score)
                 errors = t["error"] if len(t) else pd.Series(dtype=str)
                 unavailable = ""
                 if len(t) and not ok.any() and errors.str.startswith("unavailable").all():
                     unavailable = str(errors.iloc[0])
-                na = errors[errors.str.startswith(MEASURE_NA)].reindex(
-                    [k for k in keys if k in set(h.index)]).dropna()
+                na = errors.reindex(h["mesh"]).dropna()
+                na = na[na.str.startswith(MEASURE_NA)]
                 reason = str(na.iloc[0])[len(MEASURE_NA):].strip() if len(na) else ""
-                kinds = np.array([k.rsplit("_", 1)[0] for k in keys])
                 cells[m, obj] = _Cell(goodness(value[ok], self.lower_is_better[m]), score[ok],
-                                      kinds[ok], np.array(keys)[ok], int((~ok).sum()),
-                                      unavailable, int(len(na)), reason)
+                                      kinds[ok], keys[ok], int((~ok).sum()), unavailable,
+                                      int(len(na)), reason, levels[ok],
+                                      None if conditions is None else conditions[ok])
         return cells
 
     # --------------------------------------------------------- point estimates and intervals

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import pandas as pd
 
+from ..outputs import CONDITION
+
 KEY = ["object", "kind", "level"]
 COUNT_COLUMNS = ["object", "stimuli", "distinct", "identical_to_reference", "largest_group"]
 
@@ -39,11 +41,18 @@ def _reference_ids(info: dict) -> dict[str, str | None]:
 
 def geometry_counts(info: dict) -> pd.DataFrame:
     """Per object: rated meshes, distinct geometries among them, meshes with the reference's
-    geometry, and the most meshes one geometry stands for."""
-    ids, refs = geometry_ids(info), _reference_ids(info)
+    geometry, and the most meshes one geometry stands for (reference stimuli, the reference
+    itself rated, are not counted)."""
+    refs = _reference_ids(info)
+    rated = {(m["object"], m["kind"], int(m["level"])) for m in info["meshes"]
+             if not m.get("reference")}
+    by_object: dict[str, list[str]] = {}
+    for key, gid in geometry_ids(info).items():
+        if key in rated:
+            by_object.setdefault(key[0], []).append(gid)
     rows = []
     for obj in info["objects"]:
-        own = [gid for (o, _, _), gid in ids.items() if o == obj]
+        own = by_object.get(obj, [])
         if not own:
             continue
         sizes = pd.Series(own).value_counts()
@@ -70,7 +79,7 @@ def _collapse_rows(frame: pd.DataFrame, rep: dict, column: str, by: list[str]
     grouped = frame.assign(_rep=[str(r) for r in reps]).groupby(by + ["_rep"], sort=False)[column]
     mean = grouped.transform("mean")
     spread = grouped.transform("max") - grouped.transform("min")
-    varying = set(frame.loc[spread > 0, by[0]]) if by else set()
+    varying = set(frame.loc[spread > 0, by[0]]) if by else set()   # by[0]: the metric
     keep = [k == r for k, r in zip(keys, reps)]
     kept = frame[keep].copy()
     kept[column] = kept[column].where(kept[column].isna(), mean[keep])
@@ -86,7 +95,7 @@ def collapse(measure: pd.DataFrame, human: pd.DataFrame, info: dict
     """
     rep = _representatives(info)
     table, varying = _collapse_rows(measure, rep, "value", ["metric"])
-    scores, _ = _collapse_rows(human, rep, "miu", [])
+    scores, _ = _collapse_rows(human, rep, "miu", [CONDITION] if CONDITION in human else [])
     record = {"stimuli": int(len(human)), "distinct": int(len(scores)),
               "varying": sorted(varying)}
     return table.reset_index(drop=True), scores.reset_index(drop=True), record

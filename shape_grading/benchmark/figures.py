@@ -9,6 +9,8 @@
   interval and bars joining the groups the paired tests cannot separate.
 - ``weights_figure``: the learned weights at the knots (final fit and leave-one-object-out folds).
 - ``kinds_figure``: the per-kind breakdown (metric × distortion kind) as an annotated heat map.
+- ``pooled_figure``: each metric's pooled correlation in every group of stimuli (each kind, the
+  named sets of kinds, all), with its bootstrap interval: the ranking per distortion kind.
 """
 from __future__ import annotations
 
@@ -253,3 +255,62 @@ def kinds_figure(kinds: pd.DataFrame, path, labels: dict | None = None, note: st
                  fontsize=6, color="0.35")
     fig.tight_layout(rect=(0, 0.05 if footnote else 0, 1, 1))
     save(fig, path)
+
+
+def pooled_figure(tidy: pd.DataFrame, path, labels: dict | None = None, note: str = "",
+                  criterion: str = "srocc", title: str = "") -> tuple[int, int]:
+    """The pooled ``criterion`` of every metric in every group of one condition (``tidy``: the
+    pooled rows of that condition, :mod:`.pooled`): one column of points per group (the kinds,
+    the named sets, then ``all``), one colour per metric, ordered by their value over all
+    stimuli, each with its 95 % bootstrap interval; a metric with no value in a group (not
+    applicable, constant) is left out of that column. Returns the (width, height) in pixels."""
+    labels = labels or {}
+    part = tidy[tidy["criterion"] == criterion]
+    groups = [g for g in dict.fromkeys(part["group"]) if g != "all"] + (
+        ["all"] if (part["group"] == "all").any() else [])
+    overall = part[part["group"] == "all"].set_index("metric")["value"]
+    metrics = sorted(dict.fromkeys(part["metric"]),
+                     key=lambda m: -overall.get(m, -np.inf) if np.isfinite(
+                         overall.get(m, np.nan)) else np.inf)
+    width, height = max(6.0, 0.9 * len(groups) + 2.8), 3.6 + (0.15 if note else 0)
+    fig, ax = plt.subplots(figsize=(width, height))
+    spread = 0.7 / max(len(metrics), 1)
+    grid = part.set_index(["group", "metric"])
+    for j, metric in enumerate(metrics):
+        xs, values, lows, highs = [], [], [], []
+        for i, group in enumerate(groups):
+            if (group, metric) not in grid.index:
+                continue
+            row = grid.loc[(group, metric)]
+            if not np.isfinite(row["value"]):
+                continue
+            xs.append(i - 0.35 + spread * (j + 0.5))
+            values.append(row["value"])
+            lows.append(row["ci_low"] if np.isfinite(row["ci_low"]) else row["value"])
+            highs.append(row["ci_high"] if np.isfinite(row["ci_high"]) else row["value"])
+        values, lows, highs = (np.asarray(v, float) for v in (values, lows, highs))
+        ax.errorbar(xs, values, yerr=[np.clip(values - lows, 0, None),
+                                      np.clip(highs - values, 0, None)],
+                    fmt="o", ms=3.5, color=_COLORS[j % len(_COLORS)], elinewidth=1,
+                    capsize=1.5, label=labels.get(metric, metric))
+    for i in range(1, len(groups)):
+        ax.axvline(i - 0.5, color="0.85", lw=0.8)
+    ax.set_xticks(range(len(groups)), groups, rotation=25, ha="right", fontsize=8)
+    ax.set_xlim(-0.5, len(groups) - 0.5)
+    finite = part["value"].to_numpy(float)
+    finite = finite[np.isfinite(finite)]
+    low = part["ci_low"].fillna(part["value"]).to_numpy(float)
+    low = min(float(np.nanmin(low)) if np.isfinite(low).any() else 0.0,
+              float(finite.min(initial=0.0)))
+    ax.set_ylim(max(-1.0, low - 0.05), 1.0)
+    if low < 0:
+        ax.axhline(0, color="0.7", lw=0.8)
+    ax.set_ylabel(f"pooled {criterion.upper()}", fontsize=8)
+    ax.tick_params(axis="y", labelsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax.set_title((title or f"Pooled {criterion.upper()} per group of stimuli")
+                 + (f"\n{note}" if note else ""), fontsize=9)
+    fig.subplots_adjust(left=0.75 / width, right=1 - 2.0 / width, bottom=1.0 / height,
+                        top=1 - (0.45 + (0.15 if note else 0)) / height)
+    save(fig, path)
+    return round(width * 100), round(height * 100)

@@ -1,5 +1,8 @@
 """``shape-grading measure``: every metric for every distorted mesh against its reference.
 
+A reference stimulus of an imported dataset (the reference rated as a stimulus, once per kind)
+is the reference against itself: measured once per object, its cells given to each of them.
+
 Outputs (default folder ``DATASET/measure/``; ``--out FILE`` names the metrics CSV and the other
 files go beside it):
 
@@ -80,6 +83,7 @@ class MeshTask:
     cache_dir: Path
     reference_spectra: dict = field(default_factory=dict)  # (operator, convention) -> Spectrum or error str
     plugins: metrics.Bundle | None = None  # the run's external metrics, for the worker
+    copies: list[MeshRecord] = field(default_factory=list)  # more records of the same pair
 
     def operators(self) -> set[tuple[str, str]]:
         """The (operator, convention) spectra of the reference this task needs."""
@@ -217,14 +221,21 @@ def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local
     plugins = plugin_bundle(names)
 
     want_knots = any(saucd_spectrum(n) for n in names)
-    tasks = []
+    tasks, self_pairs = [], {}
     for rec in dataset.meshes:
         todo = [n for n in names if (rec.object, rec.kind, rec.level, n) not in cells]
         knots = want_knots and (rec.object, rec.kind, rec.level) not in knot_rows
-        if todo or knots:
-            tasks.append(MeshTask(rec, dataset.reference_path(rec.object), todo,
-                                  {n: options[n] for n in todo}, knots, cache_dir,
-                                  plugins=plugins))
+        if not (todo or knots):
+            continue
+        if rec.reference and rec.object in self_pairs:    # the reference against itself again
+            self_pairs[rec.object].copies.append(rec)
+            continue
+        task = MeshTask(rec, dataset.reference_path(rec.object), names if rec.reference else todo,
+                        {n: options[n] for n in (names if rec.reference else todo)},
+                        want_knots if rec.reference else knots, cache_dir, plugins=plugins)
+        tasks.append(task)
+        if rec.reference:
+            self_pairs[rec.object] = task
 
     tasks = reuse_order(dataset.info, tasks)
 
@@ -250,11 +261,12 @@ def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local
 
     def record(task, result):
         rows, knots = result
-        rec = task.record
-        for row in rows:
-            cells[(rec.object, rec.kind, rec.level, row["metric"])] = row
-        if knots is not None:
-            knot_rows[(rec.object, rec.kind, rec.level)] = knots
+        for rec in [task.record, *task.copies]:
+            for row in rows:
+                cells[(rec.object, rec.kind, rec.level, row["metric"])] = dict(
+                    row, kind=rec.kind, level=rec.level)
+            if knots is not None:
+                knot_rows[(rec.object, rec.kind, rec.level)] = knots
 
     run_resumable(tasks, record, write, executor, jobs, scheduler, "measure", "mesh", progress,
                   pool)

@@ -28,6 +28,12 @@ Every measured object must have human scores (an unscored object would count as 
 average); with ``allow_missing`` the unscored objects are left out and every table says over how
 many objects it averages.
 
+Conventions of published tables (:class:`Conventions`): scores with viewing conditions are
+reported per condition and pooled over them, or averaged (:mod:`.conditions`); the reference
+rated as a stimulus (level 0) joins the correlations with ``reference_as_stimulus``; the pooled
+tables add named sets of kinds; their bootstrap resamples objects or stimuli within objects
+(:mod:`.pooled`).
+
 This module computes; the page is a list of sections (:mod:`shape_grading.benchmark.
 report_sections` builds each section's context from :class:`~shape_grading.benchmark.
 report_sections.Assembled`, :mod:`shape_grading.benchmark.report_page` renders them with the
@@ -53,9 +59,11 @@ from ..dataset.reader import Dataset
 from ..errors import ShapeGradingError
 from ..executors import local_executor
 from ..fileio import write_json, write_text
-from ..outputs import (MEASURE_TABLE, SCORES_TABLE, SIMULATION_FILE, WEIGHTS_DIR, pipeline_path,
-                       read_human_scores, read_measure_table, recorded_directions)
+from ..outputs import (MEASURE_TABLE, REFERENCE_LEVEL, SCORES_TABLE, SIMULATION_FILE, WEIGHTS_DIR,
+                       pipeline_path, read_human_scores, read_measure_table, recorded_directions)
 from . import figures, levels, pooled, ranking, report_page, tables
+from .conditions import MODES as CONDITION_MODES
+from .conditions import Scope, folder, scopes
 from .correlation import CRITERIA, Benchmark, scored_objects
 from .distinct_geometry import collapse, geometry_counts
 from .imported_scores import description as imported_description
@@ -174,30 +182,72 @@ def _paired_tests(bench: Benchmark, ranked: list[str]) -> pd.DataFrame:
                                        "p_value"])
 
 
+@dataclass(frozen=True)
+class Conventions:
+    """How a published table computed its correlations, as the report should: which viewing
+    conditions (``conditions``: a mode of :data:`.conditions.MODES`; ``condition``: one
+    condition alone), whether the reference rated as a stimulus counts
+    (``reference_as_stimulus``), the named sets of kinds of the pooled tables (``kind_sets``)
+    and what their bootstrap resamples (``pooled_unit``: ``objects`` or ``stimuli``)."""
+
+    conditions: str = "each"
+    condition: str | None = None
+    reference_as_stimulus: bool = False
+    kind_sets: tuple[pooled.KindSet, ...] = ()
+    pooled_unit: str = "objects"
+
+    def record(self) -> dict:
+        return {"reference_as_stimulus": self.reference_as_stimulus,
+                "kind_sets": [{"name": k.name, "kinds": list(k.kinds),
+                               "excluded": list(k.excluded)} for k in self.kind_sets],
+                "pooled_bootstrap": self.pooled_unit}
+
+
 def report(dataset, out, measure=None, scores=None, weights_dir=None, n_boot: int = 1000,
            seed: int = 0, contact_sheets: bool = True, progress: bool = True,
            draw: bool = True, allow_missing: bool = False, jobs: int = 1, pool=None,
-           distinct_geometry: bool = False) -> Path:
+           distinct_geometry: bool = False, conventions: Conventions | None = None) -> Path:
     """Write the report into ``out``; return the path of its ``index.html``.
 
     ``draw=False`` skips every figure (tables and page only); ``contact_sheets=False`` only the
     rendered contact sheets; ``allow_missing`` averages over the objects that have scores;
     ``distinct_geometry``: meshes of one geometry count once (:mod:`.distinct_geometry`);
     ``jobs``: worker processes that draw the objects' figures while the tables are computed
-    (1 = all in this process, one after another), or a running executor ``pool`` to draw on.
+    (1 = all in this process, one after another), or a running executor ``pool`` to draw on;
+    ``conventions``: :class:`Conventions` (viewing conditions, the reference as a stimulus,
+    sets of kinds, the pooled bootstrap). With conditions reported ``each``, one more report
+    per condition is written in ``out/conditions/{name}/`` (their per-object figures are the
+    scatter plots only: the spectra and contact sheets do not change with the condition).
     """
+    conventions = conventions or Conventions()
+    if conventions.pooled_unit not in pooled.UNITS:
+        raise ShapeGradingError(f"--pooled-bootstrap {conventions.pooled_unit!r}: one of "
+                                f"{', '.join(pooled.UNITS)}")
+    src = _inputs(dataset, measure, scores, weights_dir, conventions.reference_as_stimulus)
+    top, per_condition = scopes(src.human, conventions.conditions, conventions.condition,
+                                src.scores)
+    out = Path(out)
+    links = [{"condition": s.condition, "href": f"{folder(s.condition, s.names)}/index.html"}
+             for s in per_condition]
     with local_executor(jobs, pool) as running:
-        return _write_report(running, dataset, out, measure, scores, weights_dir, n_boot, seed,
-                             contact_sheets, progress, draw, allow_missing, distinct_geometry)
+        index = _write_report(running, src, out, n_boot, seed, contact_sheets, progress, draw,
+                              allow_missing, distinct_geometry, conventions, top, links)
+        for scope, link in zip(per_condition, links):
+            _write_report(running, src, out / Path(link["href"]).parent, n_boot, seed, False,
+                          progress, draw, allow_missing, distinct_geometry, conventions, scope,
+                          [], parent="../../index.html")
+    return index
 
 
 def _object_figures(bench: Benchmark, ds: Dataset, obj: str, fig_dir: Path, labels: dict,
-                    note: str, cache_dir, contact_sheets: bool) -> list[str]:
+                    note: str, cache_dir, contact_sheets: bool, spectra: bool = True
+                    ) -> list[str]:
     """Draw one object's scatter plots, spectra and contact sheet; return the problems met."""
     figures.scatter_object(bench, obj, fig_dir / f"scatter_{obj}.png", labels, note)
     problems = []
     try:
-        figures.spectra_object(ds, obj, fig_dir / f"spectra_{obj}.png", cache_dir=cache_dir)
+        if spectra:
+            figures.spectra_object(ds, obj, fig_dir / f"spectra_{obj}.png", cache_dir=cache_dir)
     except (ValueError, MemoryError, ShapeGradingError) as exc:
         problems.append(f"spectra of {obj}: {exc}")
     if contact_sheets:
@@ -222,8 +272,9 @@ class _Inputs:
     weights: dict | None
 
 
-def _inputs(dataset, measure, scores, weights_dir) -> _Inputs:
-    """The report's inputs, each where the single commands or ``run`` put it unless given."""
+def _inputs(dataset, measure, scores, weights_dir, references: bool = False) -> _Inputs:
+    """The report's inputs, each where the single commands or ``run`` put it unless given;
+    the score rows of reference stimuli (level 0) only with ``references``."""
     ds = Dataset(dataset)
     measure = Path(measure) if measure else pipeline_path(ds.root, MEASURE_TABLE)
     scores = Path(scores) if scores else pipeline_path(ds.root, SCORES_TABLE)
@@ -236,7 +287,11 @@ def _inputs(dataset, measure, scores, weights_dir) -> _Inputs:
                                 "metric's direction and settings ('shape-grading measure' and "
                                 "'import-values' write it)")
     info = json.loads(info_path.read_text())
-    human, provenance = read_human_scores(scores)
+    human, provenance = read_human_scores(scores, references=references)
+    if references and not (human["level"] == REFERENCE_LEVEL).any():
+        raise ShapeGradingError(f"{scores}: --reference-as-stimulus: the scores rate no "
+                                "reference (no rows at level 0: an imported table's rows whose "
+                                "rated mesh is the reference)")
     return _Inputs(ds, measure, scores, weights_dir, info, recorded_directions(info), human,
                    provenance, _json(scores.parent / SIMULATION_FILE),
                    _json(weights_dir / "weights.json") if weights_dir else None)
@@ -261,41 +316,48 @@ def _geometry(ds: Dataset, table: pd.DataFrame, human: pd.DataFrame, distinct: b
     return table, human, record
 
 
-def _write_pooled(bench: Benchmark, out: Path, n_boot: int, seed: int, note, labels: dict,
-                  footer: str | None) -> tuple[pd.DataFrame, dict[str, dict[str, Path]]]:
-    """The pooled correlations (all stimuli, and per kind): ``pooled.csv`` and
+def _write_pooled(bench: Benchmark, ds: Dataset, table: pd.DataFrame, out: Path, n_boot: int,
+                  seed: int, note, labels: dict, footer: str | None, conventions: Conventions
+                  ) -> tuple[pd.DataFrame, dict[str, dict[str, Path]]]:
+    """The pooled correlations (all stimuli, per kind in the dataset's order, per named set of
+    kinds; per condition and over all conditions): ``pooled.csv`` and
     ``tables/pooled_{criterion}.*``; the tidy table and the table files."""
     stimuli = pooled.stimulus_table(bench)
-    tidy = pooled.pooled(stimuli, pooled.kind_groups(stimuli), n_boot=n_boot, seed=seed)
+    order = list(dict.fromkeys(m.kind for m in ds.meshes if not m.reference))
+    tidy = pooled.pooled(stimuli, pooled.table_groups(stimuli, conventions.kind_sets, order),
+                         n_boot=n_boot, seed=seed, unit=conventions.pooled_unit,
+                         not_applicable=pooled.not_applicable_kinds(table))
     write_text(out / "pooled.csv", tidy.assign(observers=note or "human").to_csv(
         index=False, float_format="%.6f"))
     written = {}
     if len(tidy):
         written = write_pooled_tables(tidy, out / "tables", CRITERIA, note, labels, " ".join(
-            filter(None, [pooled_caption(tidy, n_boot), footer])))
+            filter(None, [pooled_caption(tidy, n_boot, conventions.pooled_unit), footer])))
     return tidy, written
 
 
-def _pooled_summary(tidy: pd.DataFrame, n_boot: int) -> dict:
+def _pooled_summary(tidy: pd.DataFrame, n_boot: int, unit: str) -> dict:
     """report.json's ``pooled``: the groups with their sizes and every value with its interval."""
     def number(v):
         return round(float(v), 6) if np.isfinite(v) else None
 
-    return {"file": "pooled.csv", "bootstrap": {"replicates": n_boot, "unit": "stimuli "
-                                                "resampled within each object"},
-            "groups": [{"group": g, "n": int(p["n"].iloc[0]),
+    what = ("objects resampled, each with all its stimuli of the group" if unit == "objects"
+            else "stimuli resampled within each object")
+    return {"file": "pooled.csv", "bootstrap": {"replicates": n_boot, "unit": what},
+            "groups": [{"condition": c, "group": g, "n": int(p["n"].iloc[0]),
                         "n_objects": int(p["n_objects"].iloc[0])}
-                       for g, p in tidy.groupby("group", sort=False)],
-            "values": [{"group": r.group, "metric": r.metric, "criterion": r.criterion,
-                        "value": number(r.value), "ci_low": number(r.ci_low),
-                        "ci_high": number(r.ci_high), "n": int(r.n), "note": r.note}
+                       for (c, g), p in tidy.groupby(["condition", "group"], sort=False)],
+            "values": [{"condition": r.condition, "group": r.group, "metric": r.metric,
+                        "criterion": r.criterion, "value": number(r.value),
+                        "ci_low": number(r.ci_low), "ci_high": number(r.ci_high), "n": int(r.n),
+                        "note": r.note}
                        for r in tidy.itertuples()]}
 
 
 def _direction(pooled_tidy: pd.DataFrame, tidy: pd.DataFrame, provenance: dict) -> str | None:
     """The direction warning on the pooled SROCC over all stimuli (else the average SROCC)."""
-    part = pooled_tidy[(pooled_tidy["group"] == pooled.ALL)
-                       & (pooled_tidy["criterion"] == "srocc")]
+    part = pooled.headline(pooled_tidy)
+    part = part[(part["group"] == pooled.ALL) & (part["criterion"] == "srocc")]
     what = "pooled SROCC over all stimuli"
     if part.empty:
         part, what = tidy[(tidy["object"] == "average") & (tidy["criterion"] == "srocc")], \
@@ -303,21 +365,26 @@ def _direction(pooled_tidy: pd.DataFrame, tidy: pd.DataFrame, provenance: dict) 
     return direction_warning(part.set_index("metric")["value"], provenance, what)
 
 
-def _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed, contact_sheets,
-                  progress, draw, allow_missing, distinct_geometry=False) -> Path:
+def _write_report(pool, src: _Inputs, out: Path, n_boot, seed, contact_sheets, progress, draw,
+                  allow_missing, distinct_geometry, conventions: Conventions, covered: Scope,
+                  links: list[dict], parent: str | None = None) -> Path:
+    """One report of the scores ``covered`` selects; ``links`` its per-condition reports,
+    ``parent`` the report it is one condition of (its folder's path to that index.html)."""
     if n_boot < 0:
         raise ShapeGradingError(f"--bootstrap must be >= 0, got {n_boot}")
     started = time.perf_counter()
-    src = _inputs(dataset, measure, scores, weights_dir)
-    ds, out = src.ds, Path(out)
+    ds = src.ds
     note = observers_note(src.provenance, src.simulation)
     source = scores_source(src.provenance)
+    human = covered.select(src.human)
     table, special = with_heldout(read_measure_table(src.measure), src.weights_dir, src.info)
-    scored, unscored = scored_objects(list(dict.fromkeys(table["object"])), src.human,
+    if not conventions.reference_as_stimulus:
+        table = table[table["level"] != REFERENCE_LEVEL]
+    scored, unscored = scored_objects(list(dict.fromkeys(table["object"])), human,
                                       src.scores, allow_missing)
     table = table[table["object"].isin(scored)]
     scope = _scope(scored, unscored)
-    table, scores_table, geometry = _geometry(ds, table, src.human, distinct_geometry)
+    table, scores_table, geometry = _geometry(ds, table, human, distinct_geometry)
 
     bench = Benchmark(table, scores_table, src.lower, n_boot=n_boot, seed=seed)
     if not any(cell.x.size for cell in bench.cells.values()):
@@ -332,8 +399,9 @@ def _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed
     contact_sheets = contact_sheets and draw
     cache_dir = src.info.get("spectrum_cache") or ds.root / "cache" / "spectra"
     drawn = _drawn(ds, unscored) if draw else []
+    spectra = parent is None        # a condition's report: the scatter plots are its own
     drawing = [pool.submit(_object_figures, bench, ds, obj, fig_dir, labels, note or "",
-                           cache_dir, contact_sheets)          # while the tables are computed
+                           cache_dir, contact_sheets, spectra)  # while the tables are computed
                for obj in drawn]
 
     observers = note or "human"
@@ -341,9 +409,11 @@ def _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed
     write_text(out / "benchmark.csv", tidy.assign(
         observers=observers, external=tidy["metric"].isin(external)).to_csv(
         index=False, float_format="%.6f"))
-    footer = " ".join(filter(None, [scope, f"Scores: {source}." if source else None]))
+    footer = " ".join(filter(None, [scope, f"Scores: {source}." if source else None,
+                                    covered.line(), _reference_line(conventions, scores_table)]))
     written = tables.write_tables(tidy, out / "tables", CRITERIA, note, labels, footer or None)
-    pooled_tidy, pooled_written = _write_pooled(bench, out, n_boot, seed, note, labels, footer)
+    pooled_tidy, pooled_written = _write_pooled(bench, ds, table, out, n_boot, seed, note,
+                                                labels, footer, conventions)
     omitted = missing_design(src.provenance)
     kinds = bench.kind_breakdown()
     if omitted:                     # levels numbered in table order: nothing to show
@@ -378,6 +448,11 @@ def _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed
                                  marked=tuple(not_nested))
         if src.weights is not None:
             figures.weights_figure(src.weights, fig_dir / "weights.png")
+        headline = pooled.headline(pooled_tidy)
+        if headline["group"].nunique() > 1:
+            sizes["pooled_srocc"] = figures.pooled_figure(
+                headline, fig_dir / "pooled_srocc.png", labels, note or "",
+                title=_pooled_title(headline, n_boot, conventions.pooled_unit))
     problems = []
     for future in tqdm(as_completed(drawing), total=len(drawing), desc="report figures",
                        unit="object", disable=not progress):
@@ -395,6 +470,9 @@ def _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed
                                   else "not measured"),
                "bootstrap": {"replicates": n_boot, "seed": seed,
                              "unit": "meshes resampled within each object"},
+               "conditions": dict(covered.record(), reports=links, parent=parent)
+               if covered.names else None,
+               "conventions": conventions.record(),
                "counts": counts, "figure_problems": problems,
                "monotonicity": {m: round(float(v), 6) for m, v in mono_summary["all"].items()},
                "warned_meshes": int(len(warned)),
@@ -411,7 +489,7 @@ def _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed
                            "not_separated_from_first": peers},
                "levels": {"not_nested": not_nested, "unrecorded": levels.unrecorded(ds.info)},
                "imported_scores": imported_description(src.provenance),
-               "pooled": _pooled_summary(pooled_tidy, n_boot),
+               "pooled": _pooled_summary(pooled_tidy, n_boot, conventions.pooled_unit),
                "direction_warning": _direction(pooled_tidy, tidy, src.provenance),
                "omitted": omitted, "geometry": geometry,
                "seconds": round(time.perf_counter() - started, 2)}
@@ -424,13 +502,15 @@ def _write_report(pool, dataset, out, measure, scores, weights_dir, n_boot, seed
         written=written, summary=summary, observers=provenance_line,
         simulation=src.simulation, weights=src.weights, note=note, scope=scope, draw=draw,
         drawn=drawn, contact_sheets=contact_sheets, figures=sizes, pooled=pooled_tidy,
-        pooled_written=pooled_written)
+        pooled_written=pooled_written, spectra=spectra,
+        reference=_reference_line(conventions, scores_table))
     write_text(index, report_page.render(sections(assembled), note))
     return index
 
 
 SCORE_COLUMNS = ["miu", "std", "n_sessions", "bt", "bt_ci_low", "bt_ci_high",
-                 "jod", "jod_ci_low", "jod_ci_high", "score", "n_rows", "stimulus"]
+                 "jod", "jod_ci_low", "jod_ci_high", "score", "n_rows", "stimulus", "condition",
+                 "n_conditions"]
 
 
 def score_rows(human: pd.DataFrame) -> list[dict]:
@@ -439,6 +519,25 @@ def score_rows(human: pd.DataFrame) -> list[dict]:
     return [{c: (None if isinstance(v, float) and not math.isfinite(v) else
                  v.item() if hasattr(v, "item") else v) for c, v in row.items()}
             for row in human[columns].to_dict(orient="records")]
+
+
+def _reference_line(conventions: Conventions, human: pd.DataFrame) -> str | None:
+    """The sentence saying the reference rated as a stimulus is counted, or None."""
+    if not conventions.reference_as_stimulus:
+        return None
+    n = int((human["level"] == REFERENCE_LEVEL).sum())
+    return (f"The reference counts as a stimulus (--reference-as-stimulus): {n} score rows at "
+            "level 0 of their kind, with each metric's value for the reference against itself.")
+
+
+def _pooled_title(headline: pd.DataFrame, n_boot: int, unit: str) -> str:
+    condition = str(headline["condition"].iloc[0]) if len(headline) else ""
+    where = ("all conditions" if condition == pooled.ALL else
+             f"condition {condition}" if condition else "")
+    boot = (f"95 % intervals from {n_boot} resamples of the "
+            + ("objects" if unit == "objects" else "stimuli within objects") if n_boot
+            else "no intervals (--bootstrap 0)")
+    return "Pooled SROCC per group of stimuli" + (f", {where}" if where else "") + f" ({boot})"
 
 
 def _scope(scored: list[str], unscored: list[str]) -> str | None:
@@ -509,12 +608,33 @@ def add_arguments(parser) -> None:
     parser.add_argument("--jobs", type=int, default=1,
                         help="worker processes drawing the objects' figures while the tables are "
                         "computed (default 1)")
+    parser.add_argument("--conditions", choices=CONDITION_MODES, default="each",
+                        help="scores with viewing conditions: 'each' (default) reports them "
+                        "pooled over the conditions and writes one more report per condition in "
+                        "OUT/conditions/NAME; 'pooled' the first only; 'average' averages each "
+                        "stimulus's scores over its conditions first")
+    parser.add_argument("--condition", metavar="NAME",
+                        help="the report of this one viewing condition alone")
+    parser.add_argument("--reference-as-stimulus", action="store_true",
+                        help="count the reference rated as a stimulus (the table's rows whose "
+                        "rated mesh is the reference, level 0 of their kind) with each metric's "
+                        "value for the reference against itself, as tables computed that way do")
+    parser.add_argument("--kind-set", action="append", default=[], metavar="NAME=KIND,KIND",
+                        help="a group of the pooled tables pooling those kinds; NAME=-KIND pools "
+                        "every kind but KIND (e.g. noSimp=-Simp); repeatable")
+    parser.add_argument("--pooled-bootstrap", choices=pooled.UNITS, default="objects",
+                        help="what the pooled correlations' bootstrap resamples: 'objects' "
+                        "(default: each drawn object brings all its stimuli) or 'stimuli' "
+                        "within each object")
 
 
 def main(args) -> int:
+    conventions = Conventions(args.conditions, args.condition, args.reference_as_stimulus,
+                              tuple(pooled.KindSet.parse(k) for k in args.kind_set),
+                              args.pooled_bootstrap)
     index = report(args.dataset, args.out, args.measure, args.scores, args.weights_dir,
                    args.bootstrap, args.seed, not args.no_contact_sheets,
                    draw=not args.no_figures, allow_missing=args.allow_missing, jobs=args.jobs,
-                   distinct_geometry=args.distinct_geometry)
+                   distinct_geometry=args.distinct_geometry, conventions=conventions)
     print(index)
     return 0

@@ -31,7 +31,7 @@ import pandas as pd
 
 from ..dataset import quality
 from ..dataset.reader import Dataset
-from . import pooled_tables, tables
+from . import pooled, pooled_tables, tables
 from .correlation import CRITERIA
 from .ranking import LEVEL
 from .report_metrics import MetricRecord
@@ -87,6 +87,8 @@ class Assembled:
     figures: dict[str, tuple[int, int]] = field(default_factory=dict)
     pooled: pd.DataFrame | None = None
     pooled_written: dict[str, dict[str, Path]] = field(default_factory=dict)
+    spectra: bool = True
+    reference: str | None = None
 
 
 def _figure(a: Assembled, name: str, alt: str) -> dict | None:
@@ -114,11 +116,15 @@ def overview(a: Assembled) -> list[Section]:
         return {"record": a.records[m], "value": _value(rows.at[m, "value"]),
                 "low": _value(rows.at[m, "ci_low"]), "high": _value(rows.at[m, "ci_high"])}
 
+    conditions = a.summary.get("conditions") or {}
     return [Section("overview", None, "overview.html", {
         "note": a.note,
         "levels_oracle": (a.simulation or {}).get("oracle") == "levels",
         "observers": a.observers,
         "scope": a.scope,
+        "conditions": conditions.get("line"),
+        "parent": conditions.get("parent"),
+        "reference": a.reference,
         "figure": _figure(a, "average_srocc", "Average SROCC of each metric over the objects, "
                           "best first, with 95 % bootstrap intervals; bars on the right join "
                           "consecutive metrics the paired tests cannot separate"),
@@ -170,14 +176,39 @@ def pooled_correlations(a: Assembled) -> list[Section]:
     """The pooled correlations: one table per criterion, metrics × groups of stimuli."""
     if a.pooled is None or not len(a.pooled):
         return []
+    unit = a.summary["conventions"]["pooled_bootstrap"]
     return [Section("pooled", "Pooled correlations", "pooled.html", {
-        "note": a.note, "records": a.records,
-        "caption": pooled_tables.caption(a.pooled, a.summary["bootstrap"]["replicates"]),
+        "note": a.note, "records": a.records, "reference": a.reference,
+        "figure": _figure(a, "pooled_srocc", "Pooled SROCC of each metric in each group of "
+                          "stimuli (each distortion kind, the named sets of kinds, all), with "
+                          "95 % bootstrap intervals")
+        if "pooled_srocc" in a.figures else None,
+        "caption": pooled_tables.caption(a.pooled, a.summary["bootstrap"]["replicates"], unit),
         "tables": [{"title": tables.TITLES[criterion],
                     "table": pooled_tables.page_table(a.pooled, criterion),
                     "files": [{"format": fmt, "href": str(path.relative_to(a.out))}
                               for fmt, path in a.pooled_written.get(criterion, {}).items()]}
                    for criterion in CRITERIA]})]
+
+
+def viewing_conditions(a: Assembled) -> list[Section]:
+    """For scores with viewing conditions: which ones the report covers, each condition's
+    pooled SROCC over all its stimuli beside the one over all conditions, and the links to the
+    per-condition reports."""
+    conditions = a.summary.get("conditions")
+    if not conditions or a.pooled is None or not len(a.pooled):
+        return []
+    part = a.pooled[(a.pooled["group"] == pooled.ALL) & (a.pooled["criterion"] == "srocc")]
+    scopes = list(dict.fromkeys(part["condition"]))
+    grid = part.pivot(index="metric", columns="condition", values="value").reindex(
+        index=list(dict.fromkeys(part["metric"])), columns=scopes)
+    links = {r["condition"]: r["href"] for r in conditions.get("reports") or []}
+    return [Section("conditions", "Viewing conditions", "conditions.html", {
+        "line": conditions["line"], "parent": conditions.get("parent"),
+        "columns": [{"name": "all conditions" if c == pooled.ALL else c, "href": links.get(c)}
+                    for c in scopes],
+        "rows": [{"record": a.records[m], "cells": [_value(grid.at[m, c]) for c in scopes]}
+                 for m in grid.index]})]
 
 
 def shared_geometry(a: Assembled) -> list[Section]:
@@ -280,10 +311,20 @@ def imported_scores(a: Assembled) -> list[Section]:
     imported = a.summary.get("imported_scores")
     if imported is None:
         return []
-    return [Section("human", "Human scores", "imported_scores.html", dict(imported, rows=[
-        {"object": r["object"], "kind": r["kind"], "level": r["level"],
-         "stimulus": r.get("stimulus"), "score": r.get("score"), "n_rows": r.get("n_rows")}
-        for r in a.summary["human_scores"]]))]
+    rows: dict[tuple, dict] = {}
+    conditions: list[str] = []
+    for r in a.summary["human_scores"]:
+        row = rows.setdefault((r["object"], r["kind"], r["level"]), {
+            "object": r["object"], "kind": r["kind"], "level": r["level"],
+            "stimulus": r.get("stimulus"), "scores": {}, "n_rows": 0})
+        condition = r.get("condition") or ""
+        if condition not in conditions:
+            conditions.append(condition)
+        row["scores"][condition] = r.get("score")
+        row["n_rows"] += int(r.get("n_rows") or 0)
+    return [Section("human", "Human scores", "imported_scores.html", dict(
+        imported, conditions=[c for c in conditions if c],
+        rows=[dict(r, scores=[r["scores"].get(c) for c in conditions]) for r in rows.values()]))]
 
 
 def learned_weights(a: Assembled) -> list[Section]:
@@ -322,7 +363,8 @@ def per_object(a: Assembled) -> list[Section]:
          "scatter": _figure(a, f"scatter_{obj}", f"{obj}: each metric's value against the "
                             "human score, one panel per metric, coloured by distortion kind"),
          "spectra": _figure(a, f"spectra_{obj}", f"{obj}: normalized spectrum of the "
-                            "reference against one mesh of each distortion kind at level 2")}
+                            "reference against one mesh of each distortion kind at level 2")
+         if a.spectra else None}
         for obj in a.drawn]})]
 
 
@@ -333,7 +375,8 @@ def files(a: Assembled) -> list[Section]:
 
 
 SECTIONS: list[Callable[[Assembled], list[Section]]] = [
-    overview, direction, metrics, criterion_tables, pooled_correlations, shared_geometry,
+    overview, direction, viewing_conditions, metrics, criterion_tables, pooled_correlations,
+    shared_geometry,
     paired_tests, levels_unknown, per_kind, monotonicity, spectra_warnings, human_scores,
     imported_scores, learned_weights, dataset, per_object, files]
 

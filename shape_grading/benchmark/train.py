@@ -32,7 +32,7 @@ import metrics
 
 from ..errors import ShapeGradingError
 from ..fileio import atomic_path, write_json
-from ..outputs import read_human_scores
+from ..outputs import average_conditions, read_human_scores
 from .correlation import correlate
 from .softrank import soft_rank_vjp
 
@@ -195,6 +195,7 @@ def train_weights(measure: str | Path, scores: str | Path, out: str | Path,
         raise ShapeGradingError(f"train-weights: --epsilon must be > 0, got {epsilon}")
     started = time.perf_counter()
     human, provenance = read_human_scores(scores)
+    human = average_conditions(human)          # one score per mesh: over its conditions
     objects = objects_from_tables(read_knot_masses(measure), human)
     heldout, folds = leave_one_object_out(objects, epsilon)
     weights, info = fit(objects, epsilon)

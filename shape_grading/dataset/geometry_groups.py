@@ -32,8 +32,10 @@ def geometry_record(objects: dict, meshes: list[dict]) -> dict:
     ``stimuli``: meshes; ``distinct``: distinct geometries among them; ``identical_to_reference``:
     meshes with their reference's geometry; ``groups``: every geometry that stands for more than
     one stimulus or is its reference's, as ``{"object", "geometry_sha256", "reference",
-    "meshes"}`` in order of first appearance.
+    "meshes"}`` in order of first appearance. Reference stimuli (``"reference": true``, the
+    reference itself rated) are not counted: they are the reference.
     """
+    meshes = [m for m in meshes if not m.get("reference")]
     by_key: dict[tuple[str, str], list[str]] = {}
     for m in meshes:
         by_key.setdefault((m["object"], m["geometry_sha256"]), []).append(m["name"])

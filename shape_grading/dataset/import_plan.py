@@ -33,7 +33,8 @@ class ImportScoresError(ShapeGradingError, ValueError):
 
 @dataclass
 class Mesh:
-    """One rated mesh of the import, with the rows that scored it."""
+    """One rated mesh of the import, with the rows that scored it; or the reference rated as a
+    stimulus (``is_reference``: level 0 of its kind, once per kind the table lists it with)."""
 
     source: Path
     lookup: Lookup                 # how the table's value found ``source``
@@ -41,14 +42,21 @@ class Mesh:
     object: str
     reference: Path
     kind: str
-    level: int | None
+    level: int | None              # rank within the kind, 1 = mildest; 0 for the reference
     params: dict
+    level_value: float | None = None   # the number the table's level stands for
+    level_text: str | None = None      # the level as the table spells it
+    is_reference: bool = False
     rows: list[Row] = field(default_factory=list)
-    scores: list[float] = field(default_factory=list)
+    scores: dict[str | None, list[float]] = field(default_factory=dict)  # condition → scores
 
     @property
     def where(self) -> str:
         return where(self.rows)
+
+    @property
+    def all_scores(self) -> list[float]:
+        return [s for scores in self.scores.values() for s in scores]
 
 
 @dataclass
@@ -158,10 +166,11 @@ def _missing(p: ParsedRow, found: dict[str, Lookup]) -> list[tuple[str, Lookup]]
 def _assemble(parsed: list[ParsedRow], found: dict[str, Lookup], mapping: Mapping,
               index: MeshLookup) -> tuple[dict[str, Path], dict[str, Row], list[Mesh],
                                           list[Problem]]:
-    """The rows grouped into meshes; an object with two references, a mesh scored twice or
-    given two identities is a problem."""
+    """The rows grouped into meshes (a row rating its reference into that object's reference
+    stimulus of the row's kind); an object with two references, a mesh scored twice in one
+    condition or given two identities is a problem."""
     problems: list[Problem] = []
-    meshes: dict[Path, Mesh] = {}
+    meshes: dict[tuple, Mesh] = {}
     references: dict[str, Path] = {}
     reference_rows: dict[str, Row] = {}
     seen: dict[tuple, Row] = {}
@@ -176,38 +185,72 @@ def _assemble(parsed: list[ParsedRow], found: dict[str, Lookup], mapping: Mappin
             continue
         references.setdefault(p.object, ref)
         reference_rows.setdefault(p.object, p.row)
-        if (src, p.group) in seen:
-            first = seen[src, p.group]
+        is_reference = p.names_reference or src.resolve() == ref.resolve()
+        identity = ("reference", src, p.kind) if is_reference else ("rated", src)
+        if (identity, p.condition, p.group) in seen:
+            first = seen[identity, p.condition, p.group]
+            what = (f"the reference {index.relative(src)} of kind {p.kind!r}" if is_reference
+                    else f"mesh {index.relative(src)}")
             how = (f" with the same {', '.join(mapping.group_by)}" if mapping.group_by else
                    " (to average several rows of one mesh, name the columns that tell them "
-                   "apart with --group-by)")
+                   "apart with --group-by; for viewing conditions, --condition-column)")
+            condition = f" in condition {p.condition!r}" if p.condition is not None else ""
             problems.append(Problem(at, "mesh scored twice", (
-                f"mesh {index.relative(src)} is scored again{how}; first in {first.table} row "
+                f"{what} is scored again{condition}{how}; first in {first.table} row "
                 f"{first.line}")))
             continue
-        seen[src, p.group] = p.row
-        mesh = meshes.get(src)
+        seen[identity, p.condition, p.group] = p.row
+        mesh = meshes.get(identity)
         if mesh is None:
-            mesh = meshes[src] = Mesh(src, found[p.distorted], p.stimulus, p.object, ref, p.kind,
-                                      p.level, p.params)
-        elif (mesh.object, mesh.kind, mesh.level) != (p.object, p.kind, p.level):
+            mesh = meshes[identity] = Mesh(
+                src, found[p.distorted], p.stimulus, p.object, ref, p.kind,
+                0 if is_reference else None, p.params,
+                None if is_reference else p.level_value, p.level_text, is_reference)
+        elif (mesh.object, mesh.kind, mesh.level_value) != (p.object, p.kind, p.level_value):
             problems.append(Problem(at, "mesh with two identities", (
-                f"mesh {index.relative(src)} is {p.object}/{p.kind}/{p.level} here but "
-                f"{mesh.object}/{mesh.kind}/{mesh.level} in {mesh.rows[0].table} row "
+                f"mesh {index.relative(src)} is {p.object}/{p.kind}/{p.level_text} here but "
+                f"{mesh.object}/{mesh.kind}/{mesh.level_text} in {mesh.rows[0].table} row "
                 f"{mesh.rows[0].line}")))
             continue
         mesh.rows.append(p.row)
-        mesh.scores.append(p.score)
+        mesh.scores.setdefault(p.condition, []).append(p.score)
     return references, reference_rows, list(meshes.values()), problems
 
 
-def _number_levels(meshes: list[Mesh]) -> None:
-    """Levels not in the table: 1, 2, … per object and kind in order of first appearance."""
+def _rank_levels(meshes: list[Mesh], descending: tuple[str, ...]) -> None:
+    """Each rated mesh's level: the rank (1 = mildest) of its level's value among the values
+    of its kind over every object, largest first for the ``descending`` kinds; without values
+    (no level in the table), 1, 2, … per object and kind in order of first appearance."""
+    values: dict[str, set[float]] = {}
+    for mesh in meshes:
+        if not mesh.is_reference and mesh.level_value is not None:
+            values.setdefault(mesh.kind, set()).add(mesh.level_value)
+    ranks = {kind: {v: i + 1 for i, v in enumerate(sorted(vs, reverse=kind in descending))}
+             for kind, vs in values.items()}
     counters: Counter = Counter()
     for mesh in meshes:
-        if mesh.level is None:
+        if mesh.is_reference:
+            continue
+        if mesh.level_value is not None:
+            mesh.level = ranks[mesh.kind][mesh.level_value]
+        else:
             counters[mesh.object, mesh.kind] += 1
             mesh.level = counters[mesh.object, mesh.kind]
+
+
+def _descending_problems(meshes: list[Mesh], mapping: Mapping, parser: RowParser
+                         ) -> list[Problem]:
+    """``--descending-levels`` without a level in the table, or naming a kind it lacks."""
+    if not mapping.descending:
+        return []
+    if parser.source("level") is None:
+        return [Problem("--descending-levels", "option", "the table gives no level to order")]
+    kinds = list(dict.fromkeys(m.kind for m in meshes if not m.is_reference))
+    unknown = [k for k in mapping.descending if k not in kinds]
+    if unknown:
+        return [Problem("--descending-levels", "option", (
+            f"{', '.join(unknown)}: no such kind (the table's kinds: {', '.join(kinds)})"))]
+    return []
 
 
 def _name_clashes(meshes: list[Mesh], index: MeshLookup) -> list[Problem]:
@@ -217,9 +260,11 @@ def _name_clashes(meshes: list[Mesh], index: MeshLookup) -> list[Problem]:
         name = mesh_name(mesh.object, mesh.kind, mesh.level)
         if name in names:
             other = names[name]
+            same_level = (mesh.object, mesh.kind) == (other.object, other.kind)
             problems.append(Problem(mesh.where, "two meshes with one name", (
-                f"object {mesh.object!r}, kind {mesh.kind!r}, level {mesh.level} is also "
-                f"{index.relative(other.source)} ({other.where})")))
+                f"object {mesh.object!r}, kind {mesh.kind!r}, level {mesh.level_text or mesh.level}"
+                f" is also {index.relative(other.source)} ({other.where})"
+                + (" at the same level" if same_level else f": both are named {name}"))))
         else:
             names[name] = mesh
     return problems
@@ -290,7 +335,7 @@ def _too_few(meshes: list[Mesh], objects: list[str], reference_rows: dict[str, R
     left out when skipped rows made it so, else a problem."""
     left_out, problems = [], []
     for obj in objects:
-        own = [m for m in meshes if m.object == obj]
+        own = [m for m in meshes if m.object == obj and not m.is_reference]
         if len(own) >= MIN_MESHES:
             continue
         if skipped[obj]:
@@ -330,7 +375,8 @@ def plan_import(tables, meshes_dir, mapping: Mapping, skip_missing: bool = False
     problems += missing_problems
     references, reference_rows, meshes, clashes = _assemble(usable, found, mapping, index)
     problems += clashes
-    _number_levels(meshes)
+    problems += _descending_problems(meshes, mapping, parser)
+    _rank_levels(meshes, mapping.descending)
     problems += _name_clashes(meshes, index)
     objects = list(references) + [o for o in skipped if o not in references]
     left_out, few = _too_few(meshes, objects, reference_rows, skipped)

@@ -14,7 +14,9 @@
      "warnings": [str, ...]}
 
 ``quality`` is the record of :func:`shape_grading.dataset.quality.mesh_quality`; ``warnings`` holds the
-accepted failed quality gates and the lowerResolution no-ops.
+accepted failed quality gates and the lowerResolution no-ops. An imported dataset may also hold
+*reference stimuli* (``"reference": true``, level 0, the reference's own file): the reference
+rated as a stimulus, measured against itself like any mesh.
 """
 from __future__ import annotations
 
@@ -41,6 +43,7 @@ class MeshRecord:
     kind: str
     level: int
     path: Path
+    reference: bool = False   # a reference stimulus: the reference itself, at level 0
 
     @property
     def name(self) -> str:
@@ -63,7 +66,8 @@ class Dataset:
             raise ShapeGradingError(f"{index}: unknown format {self.info.get('format')!r}")
         self.objects: list[str] = list(self.info["objects"])
         self.meshes: list[MeshRecord] = [
-            MeshRecord(m["object"], m["kind"], int(m["level"]), self.root / m["path"])
+            MeshRecord(m["object"], m["kind"], int(m["level"]), self.root / m["path"],
+                       bool(m.get("reference")))
             for m in self.info["meshes"]
         ]
 
@@ -74,7 +78,8 @@ class Dataset:
             raise ShapeGradingError(f"{self.root}: unknown object {obj!r}") from None
 
     def meshes_of(self, obj: str) -> list[MeshRecord]:
-        return [m for m in self.meshes if m.object == obj]
+        """The object's distorted meshes (not its reference stimuli)."""
+        return [m for m in self.meshes if m.object == obj and not m.reference]
 
     def reference(self, obj: str) -> trimesh.Trimesh:
         return load_mesh(self.reference_path(obj))

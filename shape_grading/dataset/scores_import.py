@@ -15,6 +15,12 @@ beside ``--out`` under a temporary name and renamed when complete.
 Meshes with the same geometry (colour- or texture-only distortions) are recorded as groups
 (:mod:`~shape_grading.dataset.geometry_groups`).
 
+A row that rates its reference (a hidden reference; a scale's anchor listed once per kind) gives
+a *reference stimulus*: ``{object}_{kind}_0`` in ``dataset.json``'s meshes with
+``"reference": true`` and the reference's own file, scored at level 0 of its kind. The report
+leaves reference stimuli out unless ``--reference-as-stimulus``. With ``--condition-column``
+the scores are kept per stimulus and condition (one row of ``human_scores.csv`` each).
+
 Sign convention: the benchmark correlates metric goodness with ``miu``, higher = better. A table
 whose scores are higher-is-better (MOS) gives ``miu = score``; a lower-is-better one (DMOS,
 impairment) gives ``miu = -score``. ``human_scores.csv`` keeps the table's value in ``score``.
@@ -50,6 +56,7 @@ __all__ = ["ImportScoresError", "Mapping", "import_scores", "plan_import", "desc
 SOURCE = "import-scores"
 SCORE_COLUMNS = ["object", "kind", "level", "miu", "std", "n_sessions", "observers", "score",
                  "n_rows", "stimulus"]
+CONDITION = "condition"     # the column of human_scores.csv that holds a row's condition
 
 
 def _place(src: Path, folder: Path, rel_stem: str, link: bool, index: MeshLookup) -> dict:
@@ -69,15 +76,30 @@ def _place(src: Path, folder: Path, rel_stem: str, link: bool, index: MeshLookup
             "geometry_sha256": geometry_sha256(mesh)}
 
 
-def human_scores_table(meshes: list[Mesh], higher_is_better: bool) -> pd.DataFrame:
+def human_scores_table(meshes: list[Mesh], higher_is_better: bool,
+                       conditions: list[str] | None = None) -> pd.DataFrame:
+    """One row per mesh (and per condition, in ``conditions`` order, when the table has them):
+    the mean of its rows' scores and their count."""
     rows = []
     for m in meshes:
-        score = float(np.mean(m.scores))
-        rows.append({"object": m.object, "kind": m.kind, "level": m.level,
-                     "miu": score if higher_is_better else -score, "std": float("nan"),
-                     "n_sessions": float("nan"), "observers": "human", "score": score,
-                     "n_rows": len(m.scores), "stimulus": m.stimulus})
-    return pd.DataFrame(rows, columns=SCORE_COLUMNS)
+        for condition in (conditions or [None]):
+            if condition not in m.scores:
+                continue
+            score = float(np.mean(m.scores[condition]))
+            row = {"object": m.object, "kind": m.kind, "level": m.level,
+                   "miu": score if higher_is_better else -score, "std": float("nan"),
+                   "n_sessions": float("nan"), "observers": "human", "score": score,
+                   "n_rows": len(m.scores[condition]), "stimulus": m.stimulus}
+            if conditions:
+                row[CONDITION] = condition
+            rows.append(row)
+    return pd.DataFrame(rows, columns=SCORE_COLUMNS + ([CONDITION] if conditions else []))
+
+
+def conditions_of(meshes: list[Mesh]) -> list[str] | None:
+    """The conditions in order of first appearance, None for a table without them."""
+    names = list(dict.fromkeys(c for m in meshes for c in m.scores))
+    return None if names == [None] else names
 
 
 def _design(plan: Plan) -> dict:
@@ -92,10 +114,35 @@ def _design(plan: Plan) -> dict:
     return out
 
 
+def conditions_record(meshes: list[Mesh], mapping: Mapping) -> dict | None:
+    """The conditions of the scores: column, names, rows per condition, and how many stimuli
+    lack a score in some condition; None without ``--condition-column``."""
+    names = conditions_of(meshes)
+    if not names:
+        return None
+    return {"column": mapping.condition, "names": names,
+            "rows": {c: sum(len(m.scores.get(c, ())) for m in meshes) for c in names},
+            "stimuli": {c: sum(c in m.scores for m in meshes) for c in names},
+            "incomplete": sum(len(m.scores) < len(names) for m in meshes)}
+
+
+def references_record(meshes: list[Mesh]) -> dict:
+    """The reference stimuli (rows that rate their reference): how many, their kinds, rows."""
+    own = [m for m in meshes if m.is_reference]
+    kinds: dict[str, int] = {}
+    for m in own:
+        kinds[m.kind] = kinds.get(m.kind, 0) + 1
+    return {"stimuli": len(own), "rows": sum(len(m.rows) for m in own), "kinds": kinds,
+            "objects": len({m.object for m in own}),
+            "level": 0, "note": "the reference rated as a stimulus, once per kind the table "
+                                "lists it with; left out of the correlations unless report "
+                                "--reference-as-stimulus"}
+
+
 def _scores_record(plan: Plan, mapping: Mapping, meshes: list[Mesh], design: dict,
                    geometry: dict) -> dict:
-    scores = [s for m in meshes for s in m.scores]
-    grouped = max(len(m.scores) for m in meshes) > 1
+    scores = [s for m in meshes for s in m.all_scores]
+    grouped = max(len(v) for m in meshes for v in m.scores.values()) > 1
     return {
         "format": "shape-grading-human-scores/1", "observers": "human", "source": SOURCE,
         "tables": plan.tables, "mapping": mapping.record(),
@@ -107,14 +154,16 @@ def _scores_record(plan: Plan, mapping: Mapping, meshes: list[Mesh], design: dic
         "scale": list(mapping.scale) if mapping.scale else None,
         "score_range": [float(min(scores)), float(max(scores))],
         "grouped": ({"by": list(mapping.group_by),
-                     "rows_per_mesh": sorted({len(m.scores) for m in meshes})}
+                     "rows_per_mesh": sorted({len(v) for m in meshes for v in m.scores.values()})}
                     if grouped else None),
+        "conditions": conditions_record(meshes, mapping),
+        "references": references_record(meshes),
         "kinds": design["kinds"], "levels": design["levels"],
         "skipped": plan.skipped,
         "geometry": {k: geometry[k] for k in ("stimuli", "distinct", "identical_to_reference")},
-        "n_subjects": None, "n_meshes": len(meshes),
-        "note": "imported human scores: one mean score per mesh as the table gives it "
-                "(averaged over its rows when grouped); no per-session data"}
+        "n_subjects": None, "n_meshes": sum(not m.is_reference for m in meshes),
+        "note": "imported human scores: one mean score per mesh (and condition) as the table "
+                "gives it (averaged over its rows when grouped); no per-session data"}
 
 
 def import_scores(tables, meshes_dir, out, mapping: Mapping | None = None, link: bool = False,
@@ -141,7 +190,8 @@ def import_scores(tables, meshes_dir, out, mapping: Mapping | None = None, link:
         geometry = geometry_record(objects, entries)
         design = _design(plan)
         buffer = io.StringIO()
-        human_scores_table(plan.meshes, mapping.higher_is_better).to_csv(buffer, index=False)
+        human_scores_table(plan.meshes, mapping.higher_is_better,
+                           conditions_of(plan.meshes)).to_csv(buffer, index=False)
         write_text(tmp / "human" / "human_scores.csv", buffer.getvalue())
         write_json(tmp / "human" / "human_scores.json",
                    _scores_record(plan, mapping, plan.meshes, design, geometry))
@@ -154,6 +204,8 @@ def import_scores(tables, meshes_dir, out, mapping: Mapping | None = None, link:
                        "kinds": design["kinds"]["source"], "levels": design["levels"]["source"],
                        "kinds_known": design["kinds"]["known"],
                        "levels_known": design["levels"]["known"],
+                       "conditions": conditions_record(plan.meshes, mapping),
+                       "references": references_record(plan.meshes),
                        "skipped": plan.skipped, "geometry": geometry}})
         old = None
         if out.exists():
@@ -168,10 +220,15 @@ def import_scores(tables, meshes_dir, out, mapping: Mapping | None = None, link:
     return out
 
 
+_REFERENCE_FIELDS = ("path", "original", "original_sha256", "vertices", "faces", "sha256",
+                     "linked", "geometry_sha256", "lookup")
+
+
 def _write_meshes(plan: Plan, tmp: Path, link: bool, index: MeshLookup, progress: bool
                   ) -> tuple[dict, list[dict]]:
     """Every reference and rated mesh converted (or linked) into ``tmp``: (objects, meshes) of
-    dataset.json; an unreadable mesh refuses the import, naming its rows."""
+    dataset.json; an unreadable mesh refuses the import, naming its rows. A reference stimulus
+    is an entry with the reference's file and records (no file of its own)."""
     objects, entries, problems = {}, [], []
     bar = tqdm(total=len(plan.references) + len(plan.meshes), desc="import", unit="mesh",
                file=sys.stderr, disable=not progress)
@@ -185,6 +242,16 @@ def _write_meshes(plan: Plan, tmp: Path, link: bool, index: MeshLookup, progress
         bar.update()
     for m in plan.meshes:
         name = mesh_name(m.object, m.kind, m.level)
+        common = {"name": name, "object": m.object, "kind": m.kind, "level": m.level,
+                  "params": dict(m.params), "stimulus": m.stimulus,
+                  "rows": [f"{r.table}:{r.line}" for r in m.rows]}
+        if m.is_reference:
+            if m.object in objects:
+                ref = objects[m.object]
+                entries.append(dict(common, reference=True, noop=True, level_text=m.level_text,
+                                    **{k: ref[k] for k in _REFERENCE_FIELDS}))
+            bar.update()
+            continue
         try:
             rec = _place(m.source, tmp, f"distorted/{name}", link, index)
         except ShapeGradingError as exc:
@@ -192,12 +259,9 @@ def _write_meshes(plan: Plan, tmp: Path, link: bool, index: MeshLookup, progress
             bar.update()
             continue
         reference_geometry = objects.get(m.object, {}).get("geometry_sha256")
-        same = (m.source.resolve() == m.reference.resolve()
-                or reference_geometry == rec["geometry_sha256"])
-        entries.append({"name": name, "object": m.object, "kind": m.kind, "level": m.level,
-                        "params": dict(m.params), "noop": bool(same), "stimulus": m.stimulus,
-                        "rows": [f"{r.table}:{r.line}" for r in m.rows],
-                        "lookup": lookup_record(m.lookup), **rec})
+        entries.append(dict(common, level_value=m.level_value, level_text=m.level_text,
+                            noop=reference_geometry == rec["geometry_sha256"],
+                            lookup=lookup_record(m.lookup), **rec))
         bar.update()
     bar.close()
     if problems:
@@ -211,6 +275,21 @@ def _counted(counts: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in counts.items())
 
 
+def _levels_text(meshes: list[dict], imported: dict) -> str:
+    """``1..4`` when every level is its own value, else each kind's values in level order
+    (``Simp 25, 12.5, 6.25, 3.12 (descending)``)."""
+    levels = sorted({m["level"] for m in meshes})
+    if all(m.get("level_value") in (None, m["level"]) for m in meshes):
+        return f"{levels[0]}..{levels[-1]}"
+    descending = set(imported["mapping"].get("descending_levels") or ())
+    by_kind: dict[str, dict[int, float]] = {}
+    for m in meshes:
+        by_kind.setdefault(m["kind"], {})[m["level"]] = m["level_value"]
+    return "ranked by value within each kind (level 1 the mildest): " + "; ".join(
+        f"{kind} {', '.join(f'{values[lv]:g}' for lv in sorted(values))}"
+        + (" (descending)" if kind in descending else "") for kind, values in by_kind.items())
+
+
 def describe(out) -> list[str]:
     """What an import wrote, in a few lines (``import-scores`` prints them): the tables, the
     scores, where the design came from, meshes found other than at their path, skipped rows and
@@ -218,11 +297,24 @@ def describe(out) -> list[str]:
     out = Path(out)
     info = json.loads((out / "dataset.json").read_text())
     scores = json.loads((out / "human" / "human_scores.json").read_text())
-    imported, meshes = info["import"], info["meshes"]
+    imported = info["import"]
+    meshes = [m for m in info["meshes"] if not m.get("reference")]
     lines = [f"{t['name']} (sha256 {t['sha256'][:12]}, {t['rows']} rows)"
              for t in imported["tables"]]
     lines.append(f"imported {len(meshes)} rated meshes of {len(info['objects'])} objects into "
                  f"{out}")
+    references = imported.get("references") or {}
+    if references.get("stimuli"):
+        lines.append(f"references rated as stimuli: {references['stimuli']} of "
+                     f"{references['objects']} objects ({_counted(references['kinds'])}; "
+                     f"{references['rows']} rows), level 0 of their kind; left out of the "
+                     "correlations unless report --reference-as-stimulus")
+    conditions = imported.get("conditions")
+    if conditions:
+        lines.append(f"conditions: column {conditions['column']!r} — "
+                     f"{_counted(conditions['rows'])} rows; " + (
+                         "every stimulus scored in each" if not conditions["incomplete"] else
+                         f"{conditions['incomplete']} stimuli lack a score in some condition"))
     low, high = scores["score_range"]
     scale = (f"scale {scores['scale'][0]:g}..{scores['scale'][1]:g}" if scores["scale"] else
              "no --scale given")
@@ -235,8 +327,7 @@ def describe(out) -> list[str]:
         kinds[m["kind"]] = kinds.get(m["kind"], 0) + 1
     lines.append(f"kinds: {imported['kinds']}" + (f" — {_counted(kinds)}"
                                                    if imported["kinds_known"] else ""))
-    levels = sorted({m["level"] for m in meshes})
-    lines.append(f"levels: {imported['levels']}" + (f" — {levels[0]}..{levels[-1]}"
+    lines.append(f"levels: {imported['levels']}" + (f" — {_levels_text(meshes, imported)}"
                                                      if imported["levels_known"] else ""))
     found = [m for m in list(info["objects"].values()) + meshes if m.get("lookup")]
     if found:
@@ -313,9 +404,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "{object}, else the reference's file name without extension)")
     parser.add_argument("--kind-column", help="column of the distortion kind (default: the ID's "
                         f"{{kind}}, else every mesh is kind {UNKNOWN_KIND!r})")
-    parser.add_argument("--level-column", help="column of the integer distortion level (default: "
-                        "the ID's {level}, else numbered 1, 2, … per object and kind in table "
-                        "order, and the report leaves out what needs levels)")
+    parser.add_argument("--level-column", help="column of the distortion level: a number or a "
+                        "text with one number in it (a05.0000, p12.50, L01), ranked within each "
+                        "kind, the value kept (default: the ID's {level}, else numbered 1, 2, … "
+                        "per object and kind in table order, and the report leaves out what "
+                        "needs levels)")
+    parser.add_argument("--descending-levels", default="", metavar="KIND,KIND",
+                        help="kinds whose distortion grows as the level's value falls (e.g. "
+                        "Simp, where p is the share of faces kept); default: a larger value is "
+                        "a stronger distortion")
+    parser.add_argument("--condition-column", help="column of the viewing condition (distance, "
+                        "render mode, display): each stimulus keeps a score per condition, and "
+                        "the report gives its tables per condition and over all conditions "
+                        "(report --conditions)")
     parser.add_argument("--group-by", default="", help="comma-separated columns that tell apart "
                         "several rows of one mesh (e.g. Viewpoint,Animation); their scores are "
                         "averaged and the count kept")
@@ -341,7 +442,9 @@ def mapping_from(args: argparse.Namespace) -> Mapping:
     """The :class:`Mapping` the command-line options give."""
     return Mapping(reference=args.reference_column, distorted=args.distorted_column,
                    score=args.score_column, object=args.object_column, kind=args.kind_column,
-                   level=args.level_column,
+                   level=args.level_column, condition=args.condition_column,
+                   descending=tuple(k.strip() for k in args.descending_levels.split(",")
+                                    if k.strip()),
                    group_by=tuple(c.strip() for c in args.group_by.split(",") if c.strip()),
                    higher_is_better=args.higher_is_better, scale=args.scale, sheet=args.sheet,
                    id_column=args.id_column, id_template=args.id_template,
