@@ -2,11 +2,11 @@
 
 ``kendall_rows`` compares all pairs of a chunk of rows at once (O(n²) per row, in numpy) up to
 ``DENSE_KENDALL_MAX`` columns and calls scipy's O(n log n) ``kendalltau`` once per row above;
-the pooled bootstrap computes tau-b from each stimulus's count in the resample (its weight) with
-three matrix products (``pooled.resampled_kendall``) up to ``COUNTS_KENDALL_MAX`` stimuli. This
+the bootstrap computes tau-b from each stimulus's count in the resample (its weight) with three
+matrix products (``correlation.resampled_kendall``) up to ``COUNTS_KENDALL_MAX`` stimuli. This
 prints, for several n, the seconds of 1,000 resamples each way, side by side in this process,
 and their ratios, so the thresholds can be checked on the machine at hand; then the SROCC of resamples with ranks by sorting each
-resample (``spearman_rows``) against ranks from counts (``pooled.resampled_ranks``); then one
+resample (``spearman_rows``) against ranks from counts (``correlation.resampled_ranks``); then one
 pooled table the size of the largest pooled group of a published study (12,000 stimuli of 100
 objects, one metric, 1,000 resamples), with each bootstrap unit (objects, stimuli within
 objects).
@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
     print(f"DENSE_KENDALL_MAX = {correlation.DENSE_KENDALL_MAX}, COUNTS_KENDALL_MAX = "
-          f"{pooled_module.COUNTS_KENDALL_MAX}; seconds of {args.resamples} resamples")
+          f"{correlation.COUNTS_KENDALL_MAX}; seconds of {args.resamples} resamples")
     print(f"{'n':>6} {'all pairs':>10} {'scipy rows':>11} {'counts':>8} {'pairs/scipy':>12} "
           f"{'scipy/counts':>13}")
     for n in (50, 100, 128, 200, 400, 800, 1000, 1500, 3000):
@@ -55,8 +55,8 @@ def main(argv=None) -> int:
         idx = rng.integers(0, n, (args.resamples, n))
         dense = _seconds(lambda: _dense(x[idx], y[idx])) if n <= 800 else float("nan")
         rows = _seconds(lambda: correlation._kendall_sorted_rows(x[idx], y[idx]))
-        w = pooled_module.counts(idx, n)
-        counts = _seconds(lambda: pooled_module.resampled_kendall(x, y, w))
+        w = correlation.counts(idx, n)
+        counts = _seconds(lambda: correlation.resampled_kendall(x, y, w))
         print(f"{n:>6} {dense:>10.3f} {rows:>11.3f} {counts:>8.3f} {dense / rows:>12.2f} "
               f"{rows / counts:>13.2f}")
     n = 12000
@@ -64,9 +64,9 @@ def main(argv=None) -> int:
     y = x + rng.normal(size=n)
     idx = rng.integers(0, n, (200, n))
     sorting = _seconds(lambda: correlation.spearman_rows(x[idx], y[idx]))
-    w = pooled_module.counts(idx, n)
-    counting = _seconds(lambda: pooled_module.weighted_pearson(
-        pooled_module.resampled_ranks(x, w), pooled_module.resampled_ranks(y, w), w))
+    w = correlation.counts(idx, n)
+    counting = _seconds(lambda: correlation.weighted_pearson(
+        correlation.resampled_ranks(x, w), correlation.resampled_ranks(y, w), w))
     print(f"SROCC of 200 resamples of {n}: ranks by sorting {sorting:.2f} s, by counting "
           f"{counting:.2f} s, ratio {sorting / counting:.2f}")
     n_objects, per_object = 100, 120

@@ -10,12 +10,12 @@ import pytest
 from scipy import stats
 
 from shape_grading.benchmark.correlation import (DENSE_KENDALL_MAX, NA_CONSTANT, NA_FEW,
-                                                 Benchmark, kendall_rows, plcc_logistic)
+                                                 Benchmark, counts, kendall_rows, plcc_logistic,
+                                                 resampled_kendall, resampled_ranks)
 from shape_grading.benchmark.distinct_geometry import collapse, geometry_counts
 from shape_grading.benchmark.imported_scores import direction_warning, missing_design
-from shape_grading.benchmark.pooled import (ALL, Group, KindSet, counts, kind_groups,
-                                            not_applicable_kinds, pooled, resampled_kendall,
-                                            resampled_ranks, stimulus_table,
+from shape_grading.benchmark.pooled import (ALL, Group, KindSet, kind_groups,
+                                            not_applicable_kinds, pooled, stimulus_table,
                                             stratified_indices, table_groups)
 from shape_grading.errors import ShapeGradingError
 

@@ -20,8 +20,9 @@ Conventions
 - Meshes missing a value (error) or a human score are left out of that correlation and counted
   in ``n_missing``; nothing is dropped silently.
 - Bootstrap (beyond the paper): meshes are resampled with replacement within each object, the
-  same resamples for every metric (seeded by seed, object name and mesh count); the 95 % interval
-  is the 2.5/97.5 percentile. The average's resample value averages the objects' resample values
+  same resamples for every metric (seeded by seed, object name and mesh count), each scored from
+  its weights (how many times each mesh is drawn: :func:`resampled`); the 95 % interval is the
+  2.5/97.5 percentile. The average's resample value averages the objects' resample values
   (n/a → 0). Resamples in which a correlation is undefined are ignored for per-object intervals.
   ``plcc_logistic`` gets no interval (a curve fit per resample is too slow for its worth).
 - Per-kind breakdown: within each (object, kind) the correlation over that kind's levels,
@@ -109,6 +110,106 @@ def _kendall_sorted_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 ROWS = {"plcc": pearson_rows, "srocc": spearman_rows, "krocc": kendall_rows}
+
+
+# ---------------------------------------------------------------- resamples as weights
+# A bootstrap resample of n rows is a weight per row: how many times it was drawn. The
+# correlations of many resamples at once, from the weights: PLCC weighted, SROCC the weighted
+# PLCC of ranks from counts of the original values (no sort per resample), Kendall's tau-b from
+# counts and matrix products up to ``COUNTS_KENDALL_MAX`` rows, above from scipy's O(n log n)
+# algorithm on each resample written out (benchmarks/bench_pooled.py measured the crossover).
+
+CHUNK_ELEMENTS = 4_000_000    # resample weights scored at once (32 MB of float64 per array)
+COUNTS_KENDALL_MAX = 1000     # rows up to which resampled_kendall is the faster
+
+
+def counts(idx: np.ndarray, n: int) -> np.ndarray:
+    """(b, n) weights: how many times each of ``n`` rows is in each row of ``idx``."""
+    b = idx.shape[0]
+    return np.bincount((idx + n * np.arange(b)[:, None]).ravel(),
+                       minlength=b * n).reshape(b, n).astype(float)
+
+
+def _constant(values: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Per resample: whether every drawn row has the same value."""
+    drawn = w > 0
+    return (np.where(drawn, values, np.inf).min(axis=1)
+            == np.where(drawn, values, -np.inf).max(axis=1))
+
+
+def weighted_pearson(x: np.ndarray, y: np.ndarray, w: np.ndarray,
+                     constant: np.ndarray | None = None) -> np.ndarray:
+    """Pearson r of each resample given as weights ``w`` (b, n) over rows with values ``x``,
+    ``y`` (1-D, or (b, n)); NaN where one side is constant (``constant`` may be given)."""
+    total = w.sum(axis=1, keepdims=True)
+    xc = x - (w * x).sum(axis=1, keepdims=True) / total
+    yc = y - (w * y).sum(axis=1, keepdims=True) / total
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = (w * xc * yc).sum(axis=1) / np.sqrt((w * xc * xc).sum(axis=1)
+                                                 * (w * yc * yc).sum(axis=1))
+    r = np.clip(r, -1.0, 1.0)
+    if constant is None:
+        constant = _constant(np.broadcast_to(x, w.shape), w) | _constant(
+            np.broadcast_to(y, w.shape), w)
+    r[constant] = np.nan
+    return r
+
+
+def resampled_ranks(values: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(b, n): the average rank (1-based; tied rows share their mean rank, as
+    ``scipy.stats.rankdata`` on the resample written out) of each row in each resample given as
+    weights ``w`` (b, n), from counts: O(n) per resample, no sort."""
+    unique, codes = np.unique(values, return_inverse=True)
+    m, b = unique.size, w.shape[0]
+    code = np.broadcast_to(codes.reshape(-1), w.shape)
+    per_value = np.bincount((code + m * np.arange(b)[:, None]).ravel(), weights=w.ravel(),
+                            minlength=b * m).reshape(b, m)
+    average = (np.cumsum(per_value, axis=1) - per_value) + (per_value + 1) / 2.0
+    return np.take_along_axis(average, code, axis=1)
+
+
+def resampled_kendall(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Kendall's tau-b of each resample given as weights ``w`` (b, n): w·S·w / √(w·Ax·w ·
+    w·Ay·w) with S = sign(Δx)·sign(Δy), Ax = |sign(Δx)|, Ay = |sign(Δy)| over the row pairs
+    (copies of one row are tied in both). Matrix products instead of n² pair signs per
+    resample; NaN where constant."""
+    sx, sy = np.sign(x[:, None] - x[None, :]), np.sign(y[:, None] - y[None, :])
+    num, dx, dy = (((w @ m) * w).sum(axis=1) for m in (sx * sy, np.abs(sx), np.abs(sy)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tau = num / np.sqrt(dx * dy)
+    tau[(dx == 0) | (dy == 0)] = np.nan
+    return np.clip(tau, -1.0, 1.0)
+
+
+def _kendall_written_out(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Kendall's tau-b of each resample written out (each row repeated by its weight), by
+    scipy's O(n log n) tau-b."""
+    out = np.empty(w.shape[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # scipy warns on a constant resample: NaN here
+        for i, weights in enumerate(w.astype(int)):
+            out[i] = kendalltau(np.repeat(x, weights), np.repeat(y, weights)).statistic
+    return np.clip(out, -1.0, 1.0)
+
+
+def resampled(x: np.ndarray, y: np.ndarray, weights: np.ndarray) -> dict[str, np.ndarray]:
+    """criterion → PLCC, SROCC and KROCC of each resample given as ``weights`` (b, n) over the
+    rows (``x``, ``y``); NaN where a resample is constant on one side. Scored in chunks of
+    ``CHUNK_ELEMENTS`` weights."""
+    n_boot = weights.shape[0]
+    out = {c: np.empty(n_boot) for c in BOOTSTRAP_CRITERIA}
+    step = max(1, CHUNK_ELEMENTS // max(1, x.size))
+    for start in range(0, n_boot, step):
+        w = weights[start:start + step]
+        chunk = slice(start, start + step)
+        constant = _constant(np.broadcast_to(x, w.shape), w) | _constant(
+            np.broadcast_to(y, w.shape), w)
+        out["plcc"][chunk] = weighted_pearson(x, y, w, constant)
+        out["srocc"][chunk] = weighted_pearson(resampled_ranks(x, w), resampled_ranks(y, w), w,
+                                               constant)
+        out["krocc"][chunk] = (resampled_kendall(x, y, w) if x.size <= COUNTS_KENDALL_MAX
+                               else _kendall_written_out(x, y, w))
+    return out
 
 
 def goodness(values, lower_is_better: bool) -> np.ndarray:
@@ -328,7 +429,9 @@ class Benchmark:
                 self._boot_cache[key] = np.full(self.n_boot, np.nan)
             else:
                 idx = resample_indices(self.seed, obj, n, self.n_boot)
-                self._boot_cache[key] = ROWS[criterion](cell.x[idx], cell.y[idx])
+                boots = resampled(cell.x, cell.y, counts(idx, n))
+                for name, values in boots.items():
+                    self._boot_cache[metric, obj, name] = values
         return self._boot_cache[key]
 
     def point(self, cell: _Cell, criterion: str) -> tuple[float, str]:
@@ -440,7 +543,8 @@ class Benchmark:
             x, y = cell.x[index], cell.y[index]
             idx = resample_indices(self.seed, obj, shared.size, self.n_boot)
             self._paired_cache[key] = (float(np.nan_to_num(f(x[None], y[None])[0])),
-                                       np.nan_to_num(f(x[idx], y[idx])))
+                                       np.nan_to_num(resampled(x, y, counts(idx, x.size))
+                                                     [criterion]))
         return self._paired_cache[key]
 
     def kind_breakdown(self) -> pd.DataFrame:

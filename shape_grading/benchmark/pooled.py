@@ -22,33 +22,26 @@ so it asks more of a metric: its values must be on one scale for every object.
   another sample of source objects, which is what varies most between pooled correlations;
   ``stimuli``: the rows of each object are resampled among themselves (objects are strata and
   keep their counts; the per-object intervals' resamples). A resample is a weight per row (how
-  many times it is drawn); PLCC and SROCC are weighted (ranks from counts of the original
-  values, no sort per resample), Kendall's tau-b comes from counts and matrix products up to a
-  thousand rows, above from scipy's O(n log n) algorithm on the resample written out.
+  many times it is drawn), scored by :func:`.correlation.resampled`.
 """
 from __future__ import annotations
 
-import warnings
 import zlib
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 import pandas as pd
-from scipy.stats import kendalltau
-
 from ..errors import ShapeGradingError
 from ..outputs import REFERENCE_LEVEL
-from .correlation import (BOOTSTRAP_CRITERIA, CRITERIA, MIN_MESHES, NA_CONSTANT, NA_FEW, NA_FIT,
-                          NOT_APPLICABLE, ROWS, Benchmark, plcc_logistic, resample_indices)
+from .correlation import (CRITERIA, MIN_MESHES, NA_CONSTANT, NA_FEW, NA_FIT, NOT_APPLICABLE, ROWS,
+                          Benchmark, counts, plcc_logistic, resample_indices, resampled)
 
 COLUMNS = ["condition", "group", "metric", "criterion", "value", "n", "n_objects", "ci_low",
            "ci_high", "note"]
 STIMULUS_COLUMNS = ["metric", "object", "kind", "level", "condition", "goodness", "human"]
 ALL = "all"
 UNITS = ("objects", "stimuli")      # what the pooled bootstrap resamples
-CHUNK_ELEMENTS = 4_000_000    # resample weights scored at once (64 MB of float64 per array)
-COUNTS_KENDALL_MAX = 1000     # rows up to which resampled_kendall is the faster (bench_pooled)
 
 
 @dataclass(frozen=True)
@@ -196,13 +189,6 @@ def stratified_indices(objects: np.ndarray, n_boot: int, seed: int) -> np.ndarra
     return np.concatenate(parts, axis=1)
 
 
-def counts(idx: np.ndarray, n: int) -> np.ndarray:
-    """(b, n) weights: how many times each of ``n`` rows is in each row of ``idx``."""
-    b = idx.shape[0]
-    return np.bincount((idx + n * np.arange(b)[:, None]).ravel(),
-                       minlength=b * n).reshape(b, n).astype(float)
-
-
 def object_weights(objects: np.ndarray, n_boot: int, seed: int) -> np.ndarray:
     """(n_boot, n) weights of a resample of the objects: k objects drawn with replacement
     (seeded by seed and k), each row weighted by how many times its object was drawn."""
@@ -224,85 +210,10 @@ def resample_weights(objects: np.ndarray, n_boot: int, seed: int, unit: str) -> 
     raise ShapeGradingError(f"pooled bootstrap unit {unit!r}: one of {', '.join(UNITS)}")
 
 
-def _constant(values: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Per resample: whether every drawn row has the same value."""
-    drawn = w > 0
-    return (np.where(drawn, values, np.inf).min(axis=1)
-            == np.where(drawn, values, -np.inf).max(axis=1))
-
-
-def weighted_pearson(x: np.ndarray, y: np.ndarray, w: np.ndarray,
-                     constant: np.ndarray | None = None) -> np.ndarray:
-    """Pearson r of each resample given as weights ``w`` (b, n) over rows with values ``x``,
-    ``y`` (1-D, or (b, n)); NaN where one side is constant (``constant`` may be given)."""
-    total = w.sum(axis=1, keepdims=True)
-    xc = x - (w * x).sum(axis=1, keepdims=True) / total
-    yc = y - (w * y).sum(axis=1, keepdims=True) / total
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r = (w * xc * yc).sum(axis=1) / np.sqrt((w * xc * xc).sum(axis=1)
-                                                 * (w * yc * yc).sum(axis=1))
-    r = np.clip(r, -1.0, 1.0)
-    if constant is None:
-        constant = _constant(np.broadcast_to(x, w.shape), w) | _constant(
-            np.broadcast_to(y, w.shape), w)
-    r[constant] = np.nan
-    return r
-
-
-def resampled_ranks(values: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """(b, n): the average rank (1-based; tied rows share their mean rank, as
-    ``scipy.stats.rankdata`` on the resample written out) of each row in each resample given as
-    weights ``w`` (b, n), from counts: O(n) per resample, no sort."""
-    unique, codes = np.unique(values, return_inverse=True)
-    m, b = unique.size, w.shape[0]
-    code = np.broadcast_to(codes.reshape(-1), w.shape)
-    per_value = np.bincount((code + m * np.arange(b)[:, None]).ravel(), weights=w.ravel(),
-                            minlength=b * m).reshape(b, m)
-    average = (np.cumsum(per_value, axis=1) - per_value) + (per_value + 1) / 2.0
-    return np.take_along_axis(average, code, axis=1)
-
-
-def resampled_kendall(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Kendall's tau-b of each resample given as weights ``w`` (b, n): w·S·w / √(w·Ax·w ·
-    w·Ay·w) with S = sign(Δx)·sign(Δy), Ax = |sign(Δx)|, Ay = |sign(Δy)| over the row pairs
-    (copies of one row are tied in both). Matrix products instead of n² pair signs per
-    resample; NaN where constant."""
-    sx, sy = np.sign(x[:, None] - x[None, :]), np.sign(y[:, None] - y[None, :])
-    num, dx, dy = (((w @ m) * w).sum(axis=1) for m in (sx * sy, np.abs(sx), np.abs(sy)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        tau = num / np.sqrt(dx * dy)
-    tau[(dx == 0) | (dy == 0)] = np.nan
-    return np.clip(tau, -1.0, 1.0)
-
-
-def _kendall_written_out(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Kendall's tau-b of each resample written out (each row repeated by its weight), by
-    scipy's O(n log n) tau-b."""
-    out = np.empty(w.shape[0])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")          # scipy warns on a constant resample: NaN here
-        for i, weights in enumerate(w.astype(int)):
-            out[i] = kendalltau(np.repeat(x, weights), np.repeat(y, weights)).statistic
-    return np.clip(out, -1.0, 1.0)
-
-
 def _boot(x: np.ndarray, y: np.ndarray, objects: np.ndarray, n_boot: int, seed: int,
           unit: str) -> dict[str, np.ndarray]:
     """criterion → the correlation on each resample (NaN where undefined)."""
-    out = {c: np.empty(n_boot) for c in BOOTSTRAP_CRITERIA}
-    weights = resample_weights(objects, n_boot, seed, unit)
-    step = max(1, CHUNK_ELEMENTS // max(1, x.size))
-    for start in range(0, n_boot, step):
-        w = weights[start:start + step]
-        chunk = slice(start, start + step)
-        constant = _constant(np.broadcast_to(x, w.shape), w) | _constant(
-            np.broadcast_to(y, w.shape), w)
-        out["plcc"][chunk] = weighted_pearson(x, y, w, constant)
-        out["srocc"][chunk] = weighted_pearson(resampled_ranks(x, w), resampled_ranks(y, w), w,
-                                               constant)
-        out["krocc"][chunk] = (resampled_kendall(x, y, w) if x.size <= COUNTS_KENDALL_MAX
-                               else _kendall_written_out(x, y, w))
-    return out
+    return resampled(x, y, resample_weights(objects, n_boot, seed, unit))
 
 
 # ---------------------------------------------------------------- the table

@@ -59,8 +59,9 @@ from ..dataset.reader import Dataset
 from ..errors import ShapeGradingError
 from ..executors import local_executor
 from ..fileio import write_json, write_text
-from ..outputs import (MEASURE_TABLE, REFERENCE_LEVEL, SCORES_TABLE, SIMULATION_FILE, WEIGHTS_DIR,
-                       pipeline_path, read_human_scores, read_measure_table, recorded_directions)
+from ..outputs import (CONDITION, MEASURE_TABLE, REFERENCE_LEVEL, SCORES_TABLE, SIMULATION_FILE,
+                       WEIGHTS_DIR, pipeline_path, read_human_scores, read_measure_table,
+                       recorded_directions)
 from . import figures, levels, pooled, ranking, report_page, tables
 from .conditions import MODES as CONDITION_MODES
 from .conditions import Scope, folder, scopes
@@ -138,8 +139,16 @@ def rejections_note(provenance: dict) -> str | None:
 def observers_line(provenance: dict, human: pd.DataFrame) -> dict:
     """Who scored the meshes, with counts, in one line: ``{"kind", "line"}``, ``kind`` one of
     "simulated", "simulated and people", "imported MOS" (or "imported DMOS"), "people";
-    ``human`` the score rows the report uses."""
-    meshes = f"{len(human)} meshes of {human['object'].nunique()} objects scored"
+    ``human`` the score rows the report uses (a mesh scored in several conditions counts once;
+    reference stimuli, level 0, are counted apart)."""
+    keys = human[["object", "kind", "level"]].drop_duplicates()
+    references = int((keys["level"] == REFERENCE_LEVEL).sum())
+    meshes = (f"{len(keys) - references} meshes "
+              + (f"and {references} reference stimuli " if references else "")
+              + f"of {human['object'].nunique()} objects scored")
+    if CONDITION in human:
+        n = human[CONDITION].nunique()
+        meshes += f", in {n} viewing condition{'s' * (n != 1)}"
     source = provenance.get("source")
     if source == "import-scores":
         names = [str(t.get("name")) for t in provenance.get("tables") or []]

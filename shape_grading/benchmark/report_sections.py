@@ -200,6 +200,8 @@ def viewing_conditions(a: Assembled) -> list[Section]:
         return []
     part = a.pooled[(a.pooled["group"] == pooled.ALL) & (a.pooled["criterion"] == "srocc")]
     scopes = list(dict.fromkeys(part["condition"]))
+    if len(scopes) < 2:             # one condition's report: the overview says which
+        return []
     grid = part.pivot(index="metric", columns="condition", values="value").reindex(
         index=list(dict.fromkeys(part["metric"])), columns=scopes)
     links = {r["condition"]: r["href"] for r in conditions.get("reports") or []}
