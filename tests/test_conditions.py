@@ -166,6 +166,7 @@ def test_each_condition_and_all_pooled_with_the_reference_per_kind(study, import
         "conditions/near/index.html", "conditions/far/index.html"]
     page = (out / "index.html").read_text()
     assert 'href="conditions/near/index.html"' in page and "Pooled over the 2 viewing" in page
+    assert "4 objects, 24 distorted meshes and 8 reference stimuli." in page
     for condition in CONDITIONS:
         own = _pooled(out / "conditions" / condition)
         assert set(own.index.get_level_values("condition")) == {condition}

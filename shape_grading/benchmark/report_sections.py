@@ -145,7 +145,8 @@ def metrics(a: Assembled) -> list[Section]:
     counts = a.summary["counts"]
     return [Section("metrics", "Metrics and scores", "metrics.html", {
         "dataset": str(a.dataset.root), "n_objects": len(a.dataset.objects),
-        "n_meshes": len(a.dataset.meshes),
+        "n_meshes": sum(not m.reference for m in a.dataset.meshes),
+        "n_references": sum(m.reference for m in a.dataset.meshes),
         "scores_source": a.summary.get("scores_source"),
         "screening": a.summary.get("screening"),
         "n_a": counts["n_a"],
