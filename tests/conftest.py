@@ -100,6 +100,18 @@ def counted_pools(monkeypatch) -> list[CountingPool]:
     return made
 
 
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> tuple[Path, Path]:
+    """(dataset folder, measure table) of the report tests' tiny synthetic dataset
+    (``helpers.tiny_report``), made once per module."""
+    import numpy as np
+
+    from helpers.tiny_report import tiny_dataset, tiny_measure
+
+    root = tmp_path_factory.mktemp("tiny")
+    return tiny_dataset(root / "dataset"), tiny_measure(root, np.random.default_rng(1))
+
+
 @pytest.fixture
 def tiny_mesh() -> trimesh.Trimesh:
     """A closed icosphere of radius 1 (162 vertices, 320 faces)."""

@@ -191,6 +191,7 @@ def test_reference_preparation_component_subdivide_decimate(tmp_path):
     assert as_is[1]["decimated"] is False and len(as_is[0].faces) == 400
 
 
+@pytest.mark.slow
 def test_a_distortion_kind_of_ones_own_is_a_registration_and_a_manifest_entry(tmp_path):
     """distortions.register + a `kinds:` entry: the kind is built beside the seven, by two
     worker processes (the registered function reaches them by value), its parameters checked

@@ -217,6 +217,7 @@ def test_lpips_folds_replica_is_lower_is_better_and_keeps_the_sign(tmp_path):
         (tmp_path / "report" / "report.json").read_text())["scores_source"]
 
 
+@pytest.mark.slow
 def test_the_sign_of_srocc_for_mos_and_dmos(tmp_path):
     """The same meshes scored as a MOS (higher better) and as a DMOS (lower better): the same
     positive SROCC for a distance; a DMOS imported as higher-is-better flips it."""

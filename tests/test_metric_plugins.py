@@ -111,6 +111,7 @@ def test_bad_plugins_end_measure_with_one_line_and_exit_2(clean_registry, quick_
         == str(first.resolve())
 
 
+@pytest.mark.slow
 def test_a_module_file_and_a_notebook_function_reach_the_workers(clean_registry, quick_dataset,
                                                                 tmp_path):
     """``--metric-module FILE`` and a function registered in the calling process (a closure, as

@@ -116,6 +116,7 @@ def test_a_scale_of_another_table_of_the_family_is_refused_with_its_range(tmp_pa
         "on another scale (and direction)?"]
 
 
+@pytest.mark.slow
 def test_a_mos_imported_as_lower_is_better_gets_the_direction_warning(standins, tmp_path,
                                                                       capsys):
     out = tmp_path / "ds"

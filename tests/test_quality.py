@@ -173,6 +173,7 @@ print(first, digest())
 """
 
 
+@pytest.mark.slow
 def test_remesh_does_not_depend_on_pymeshlabs_remembered_or_uninitialised_settings():
     """pymeshlab fills an omitted remesher setting with its last value in the process and, before
     the first call, the surface-distance check with whatever the heap held. glibc's

@@ -142,6 +142,7 @@ def _check_report(report_args: list[str], import_args: list[str], cwd: Path) -> 
         == len(merged)
 
 
+@pytest.mark.slow   # about 25 s in all, 5-11 s for the largest recipes
 @pytest.mark.parametrize("title", sorted(recipes()))
 def test_a_recipe_runs_as_written(title, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)

@@ -14,89 +14,16 @@ import trimesh
 from shape_grading.benchmark import tables
 from shape_grading.benchmark.correlation import benchmark
 from shape_grading.fileio import write_json
-from shape_grading.meshio import save_ply
 from shape_grading.dataset.manifest import resolve
-from shape_grading.dataset.quality import mesh_quality
 from shape_grading.benchmark.report import report
 from shape_grading.benchmark.report_metrics import LOOO_LABEL
-
-KINDS = ["impulse", "lowerResolution", "outlyingReconNoise", "poissonReconNoise", "smoothness",
-         "unproportionalScaling", "whiteNoise"]
-OBJECTS = ["ball", "box"]
-LOWER = {"truth": True, "noisy": True, "random": False, "saucd": True, "saucd_weighted": True,
-         "ssfid": True}
-
-
-def _dataset(root):
-    """2 objects × 28 meshes (icosphere / box, jittered by level) in the build layout."""
-    rng = np.random.default_rng(0)
-    info = {"format": "shape-grading-dataset/1", "seed": 0, "objects": {}, "meshes": []}
-    for obj in OBJECTS:
-        ref = trimesh.creation.icosphere(1) if obj == "ball" else \
-            trimesh.creation.box().subdivide()
-        save_ply(ref, root / "reference" / f"{obj}.ply")
-        info["objects"][obj] = {"path": f"reference/{obj}.ply", "quality": mesh_quality(ref)}
-        for kind in KINDS:
-            for level in range(1, 5):
-                mesh = ref.copy()
-                mesh.vertices = mesh.vertices + 0.01 * level * rng.standard_normal(
-                    mesh.vertices.shape)
-                name = f"{obj}_{kind}_{level}"
-                save_ply(mesh, root / "distorted" / f"{name}.ply")
-                info["meshes"].append({"name": name, "object": obj, "kind": kind,
-                                       "level": level, "path": f"distorted/{name}.ply",
-                                       "quality": mesh_quality(mesh)})
-    write_json(root / "dataset.json", info)
-    return root
-
-
-def _measure(root, rng):
-    """A measure folder: 'truth' = level + small noise, 'noisy' = more noise, 'random'."""
-    rows = []
-    for obj in OBJECTS:
-        for kind in KINDS:
-            for level in range(1, 5):
-                base = [obj, kind, level]
-                truth = level + 0.2 * rng.standard_normal()
-                rows += [base + ["truth", truth, 0.1, ""],
-                         base + ["noisy", level + 2.0 * rng.standard_normal(), 0.1, ""],
-                         base + ["random", rng.standard_normal(), 0.1, ""],
-                         base + ["saucd", truth + rng.standard_normal(), 0.1, ""],
-                         base + ["saucd_weighted", truth + rng.standard_normal(), 0.1, ""],
-                         base + ["ssfid", np.nan, 0.0, "unavailable: no weights"]]
-    table = pd.DataFrame(rows, columns=["object", "kind", "level", "metric", "value", "seconds",
-                                        "error"])
-    folder = root / "measure"
-    folder.mkdir()
-    table.to_csv(folder / "metrics.csv", index=False)
-    write_json(folder / "measure.json", {"metrics": {m: {"lower_is_better": v}
-                                                     for m, v in LOWER.items()},
-                                         "saucd_weights": "all ones"})
-    return folder / "metrics.csv"
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    root = tmp_path_factory.mktemp("tiny")
-    dataset = _dataset(root / "dataset")
-    csv = _measure(root, np.random.default_rng(1))
-    return dataset, csv
-
-
-def _simulated_scores(dataset, csv, out, oracle, noise, subjects=6):
-    from shape_grading.study.scores import scores
-    from shape_grading.study.simulate import simulate
-
-    simulate(dataset, out / "sim.sqlite", subjects, oracle=oracle, noise=noise, seed=3,
-             measure=csv)
-    scores(out / "sim.sqlite", out=out / "human", dataset=dataset, bootstrap=0)
-    return out / "human" / "human_scores.csv"
+from helpers.tiny_report import KINDS, LOWER, OBJECTS, simulated_scores
 
 
 @pytest.mark.parametrize("oracle", ["noisy", "random"])
 def test_observers_simulated_from_a_metric_rank_it_first(tiny, tmp_path, oracle):
     dataset, csv = tiny
-    scores_csv = _simulated_scores(dataset, csv, tmp_path, oracle, noise=0.05)
+    scores_csv = simulated_scores(dataset, csv, tmp_path, oracle, noise=0.05)
     table = benchmark(pd.read_csv(csv, keep_default_na=False, na_values=[""]),
                       pd.read_csv(scores_csv), LOWER, n_boot=0)
     average = table[(table.object == "average") & (table.criterion == "srocc")]
@@ -106,9 +33,10 @@ def test_observers_simulated_from_a_metric_rank_it_first(tiny, tmp_path, oracle)
     assert ranked.value.iloc[0] > ranked.value.iloc[1] + 0.1
 
 
+@pytest.mark.slow
 def test_report_tables_provenance_and_page(tiny, tmp_path):
     dataset, csv = tiny
-    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=3)
+    scores_csv = simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=3)
     write_json(scores_csv.parent / "simulation.json",
                {"oracle": "truth", "noise": 0.3, "subjects": 3, "seed": 3})
     weights_dir = tmp_path / "weights"
@@ -188,7 +116,7 @@ def summary_of(out):
 
 def test_report_without_learned_weights_marks_saucd_weighted_unavailable(tiny, tmp_path):
     dataset, csv = tiny
-    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=2)
+    scores_csv = simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=2)
     index = report(dataset, tmp_path / "report", csv, scores_csv, None, n_boot=0,
                    progress=False, draw=False)
     assert not (index.parent / "figures").exists() and "<img" not in index.read_text()
@@ -244,7 +172,7 @@ def test_software_renderer_silhouette_and_occlusion():
 
 def test_report_has_monotonicity_and_warned_meshes(tiny, tmp_path):
     dataset, csv = tiny
-    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=3)
+    scores_csv = simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=3)
     table = pd.read_csv(csv, keep_default_na=False, na_values=[""])
     table["warning"] = np.where((table.metric == "saucd") & (table.level == 4),
                                 "reference: max eigenvalue 2.0e+08 x median", "")
@@ -274,7 +202,7 @@ def test_report_shows_na_and_why_for_a_metric_not_defined_everywhere(tiny, tmp_p
     correlated on the other meshes, n/a with the reason in the tables, the page and the
     monotonicity table."""
     dataset, csv = tiny
-    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=3)
+    scores_csv = simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=3)
     table = pd.read_csv(csv, keep_default_na=False, na_values=[""])
     extra = table[table.metric == "truth"].assign(metric="dihedral_error")
     remeshing = extra["kind"].isin(["lowerResolution", "outlyingReconNoise", "poissonReconNoise"])
@@ -313,7 +241,7 @@ def test_report_says_which_levels_are_not_nested_and_ranks_without_figures(tiny,
     and monotonicity tables mark impulse, report.json says why, the first screen ranks the
     metrics in a table (no figures) with groups that agree with paired_tests.csv."""
     dataset, csv = tiny
-    scores_csv = _simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=2)
+    scores_csv = simulated_scores(dataset, csv, tmp_path, "truth", noise=0.3, subjects=2)
     edited = tmp_path / "dataset"
     shutil.copytree(dataset, edited)
     info = json.loads((edited / "dataset.json").read_text())

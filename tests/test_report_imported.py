@@ -42,6 +42,7 @@ def vr(tmp_path_factory):
     return root, table
 
 
+@pytest.mark.slow
 def test_the_human_score_section_says_what_was_imported(vr):
     root, table = vr
     page = (root / "report" / "index.html").read_text()
@@ -62,6 +63,7 @@ def test_the_human_score_section_says_what_was_imported(vr):
     assert summary["imported_scores"]["tables"][0]["sha256"] == sha256_file(table)
 
 
+@pytest.mark.slow
 def test_the_pooled_tables_and_the_shared_geometries_are_on_the_page(vr):
     root, _ = vr
     page = (root / "report" / "index.html").read_text()

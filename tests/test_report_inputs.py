@@ -9,13 +9,13 @@ import pytest
 from shape_grading.cli import main as cli_main
 from shape_grading.errors import ShapeGradingError
 from shape_grading.benchmark.report import report
-from test_report import _simulated_scores, tiny  # noqa: F401 - tiny is a fixture
+from helpers.tiny_report import simulated_scores
 
 
 @pytest.fixture(scope="module")
-def scored(tiny, tmp_path_factory):  # noqa: F811
+def scored(tiny, tmp_path_factory):
     dataset, csv = tiny
-    return dataset, csv, _simulated_scores(dataset, csv, tmp_path_factory.mktemp("scored"),
+    return dataset, csv, simulated_scores(dataset, csv, tmp_path_factory.mktemp("scored"),
                                            "truth", noise=0.3, subjects=2)
 
 

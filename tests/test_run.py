@@ -12,6 +12,7 @@ from shape_grading.dataset.reader import Dataset
 from shape_grading.run import run
 from shape_grading.benchmark.metric_calls import parse_metrics
 from shape_grading.benchmark.train import objects_from_tables
+from helpers.tiny_report import KINDS, OBJECTS, tiny_dataset
 
 pytestmark = pytest.mark.slow
 
@@ -108,11 +109,9 @@ def test_second_run_is_up_to_date_and_prints_the_headline_table(quick_run, capsy
 
 def _measured_tiny(root):
     """The tiny report dataset plus an up-to-date measure folder with knot masses."""
-    from test_report import KINDS, OBJECTS, _dataset
-
     from shape_grading.fileio import write_json
 
-    dataset = _dataset(root / "dataset")
+    dataset = tiny_dataset(root / "dataset")
     rng = np.random.default_rng(5)
     rows, masses = [], []
     for obj in OBJECTS:
