@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= out
 
-.PHONY: demo test setup browser bench fuzz clean
+.PHONY: demo test setup browser bench fuzz docs clean
 
 # pip >= 22.3 (editable pyproject installs; `pip --python`, used by tests/installed_wheel.py):
 # upgraded only when the venv's own is older, not reinstalled on every fresh venv.
@@ -17,7 +17,7 @@ OUT     ?= out
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet 'pip>=22.3'
-	$(BIN)/pip install --quiet --no-compile -e '.[dask,study,ssfid,test]'
+	$(BIN)/pip install --quiet --no-compile -e '.[dask,study,ssfid,test,docs]'
 	$(BIN)/python -m compileall -q -j 0 "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')" \
 	  shape_grading metrics distortions meshinput > /dev/null 2>&1 || true
 	touch $(STAMP)
@@ -42,6 +42,11 @@ demo: $(STAMP)
 test: $(STAMP) browser
 	PYTEST_DISABLE_PLUGIN_AUTOLOAD=1 OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
 	  $(BIN)/python -m pytest -p xdist -p _hypothesis_pytestplugin -n 2 -q --dist loadgroup
+
+# The documentation site in $(OUT)/site (mkdocs.yml: docs/ and the API reference); make test builds
+# it too, into a temporary folder.
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir $(OUT)/site
 
 # Every benchmark (benchmarks/bench_*.py) in turn, then one summary (also in $(OUT)/bench/summary.md).
 bench: $(STAMP)

@@ -152,7 +152,7 @@ def register(kind: str, function: Callable | None = None, *, parameters: dict, s
         (never modify it), ``rng`` a seeded ``numpy.random.Generator``, ``params`` one level's
         values. Without it, ``register`` is a decorator.
     parameters : dict
-        Parameter name → :class:`Param` (type, domain, meaning); a manifest entry gives each
+        Parameter name → ``Param`` (type, domain, meaning); a manifest entry gives each
         level's values.
     summary : str
         What the distortion does, in a few words.
@@ -160,13 +160,27 @@ def register(kind: str, function: Callable | None = None, *, parameters: dict, s
     Returns
     -------
     Distortion or callable
-        The registered :class:`Distortion`; the decorator form returns the function unchanged.
+        The registered ``Distortion``; the decorator form returns the function unchanged.
 
     Raises
     ------
     ValueError
         A name taken by another kind or malformed, a function that is not callable, a parameter
-        that is not a :class:`Param` of a known domain.
+        that is not a ``Param`` of a known domain.
+
+    Examples
+    --------
+    >>> import trimesh, distortions
+    >>> from distortions import Param
+    >>> @distortions.register("shrink", parameters={
+    ...     "percent": Param(float, "percent", "new size, percent of the old")},
+    ...     summary="uniform scaling about the origin")
+    ... def shrink(mesh, rng, percent):
+    ...     return trimesh.Trimesh(mesh.vertices * percent / 100, mesh.faces, process=False)
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)
+    >>> distortions.apply(sphere, "shrink", 1, seed=0, params={"percent": 50}).extents.round(3)
+    array([1., 1., 1.])
+    >>> del distortions.DISTORTIONS["shrink"]       # as it was
     """
     if function is None:
         def decorator(f):
@@ -216,15 +230,53 @@ def apply(
     seed: Any,
     params: Mapping[str, float] | None = None,
 ) -> trimesh.Trimesh:
-    """Return the ``kind`` distortion of ``mesh`` at ``level`` with the level's ``params``.
+    """The ``kind`` distortion of ``mesh`` at ``level`` with the level's ``params``.
 
-    ``mesh`` is a path, a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair, read and validated
-    by :func:`meshinput.as_mesh` (vertices merged by position, bad input raises ``MeshError``).
+    Parameters
+    ----------
+    mesh : str, path, trimesh.Trimesh or (vertices, faces)
+        Read and validated by ``meshinput.as_mesh`` (vertices merged by position); never
+        modified.
+    kind : str
+        A kind of ``DISTORTIONS``: the seven of the dataset (``impulse``, ``lowerResolution``,
+        ``outlyingReconNoise``, ``poissonReconNoise``, ``smoothness``,
+        ``unproportionalScaling``, ``whiteNoise``) or one added by ``register``.
+    level : int
+        1 to 4.
+    seed : int, sequence of int or numpy.random.SeedSequence
+        Anything ``numpy.random.default_rng`` accepts: the same mesh, parameters and seed give
+        the same bytes.
+    params : mapping
+        Required: the level's entry of the manifest, exactly the names of
+        ``PARAMETERS[kind]``, e.g. ``{"r": 1, "sigma": 0.5}`` for impulse level 1.
 
-    ``seed`` is anything ``numpy.random.default_rng`` accepts (int, sequence of ints,
-    ``SeedSequence``). ``params`` is required (``None`` raises ``ValueError``): it is the
-    level's entry of the manifest, e.g. ``{"r": 1, "sigma": 0.5}`` for impulse level 1.
-    The input mesh is never modified.
+    Returns
+    -------
+    trimesh.Trimesh
+        The distorted mesh; ``metadata["noop"] = True`` where it equals its input
+        (``lowerResolution`` on a mesh already at or below the target).
+
+    Raises
+    ------
+    ValueError
+        An unknown kind, a level outside 1-4, missing ``params`` or other parameter names.
+    meshinput.MeshError
+        A mesh that cannot be read or has no valid faces (a ``ValueError`` too).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh, distortions
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)
+    >>> noisy = distortions.apply(sphere, "whiteNoise", 4, seed=0, params={"sigma": 0.5})
+    >>> noisy.faces.shape == sphere.faces.shape, bool((noisy.vertices != sphere.vertices).all())
+    (True, True)
+    >>> same = distortions.apply(sphere, "whiteNoise", 4, seed=0, params={"sigma": 0.5})
+    >>> np.array_equal(noisy.vertices, same.vertices)
+    True
+    >>> distortions.apply(sphere, "whiteNoise", 5, seed=0, params={"sigma": 0.5})
+    Traceback (most recent call last):
+    ...
+    ValueError: whiteNoise: level must be one of (1, 2, 3, 4), got 5
     """
     if kind not in DISTORTIONS:
         raise ValueError(f"unknown distortion kind {kind!r}; expected one of "

@@ -8,7 +8,26 @@ import trimesh
 
 
 def mesh_scale(mesh: trimesh.Trimesh) -> float:
-    """docs/compare.md (Mesh input) mesh scale ``A``: the largest side of the axis-aligned bounding box."""
+    """The mesh scale A: the largest side of the axis-aligned bounding box (docs/compare.md, Mesh
+    input); distortion magnitudes are relative to it.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The mesh.
+
+    Returns
+    -------
+    float
+        In the mesh's units.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from distortions import mesh_scale
+    >>> mesh_scale(trimesh.creation.box(extents=(1.0, 3.0, 2.0)))
+    3.0
+    """
     v = np.asarray(mesh.vertices, dtype=np.float64)
     return float((v.max(axis=0) - v.min(axis=0)).max())
 

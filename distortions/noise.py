@@ -11,7 +11,34 @@ from .common import mesh_scale, new_mesh, round_half_up
 
 
 def impulse(mesh: trimesh.Trimesh, r: float, sigma: float, rng: np.random.Generator) -> trimesh.Trimesh:
-    """Displace round(r·N/100) vertices, chosen without replacement, by N(0, (σ·A/100)²) noise."""
+    """Impulse noise: displace round(r·N/100) vertices, chosen without replacement, by
+    N(0, (σ·A/100)²) noise per coordinate (A = ``mesh_scale(mesh)``).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        A validated mesh (``distortions.apply`` validates any input); never modified.
+    r : float
+        Percent of the vertices displaced (halves round up).
+    sigma : float
+        Standard deviation of the noise, percent of A.
+    rng : numpy.random.Generator
+        The seeded random stream.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A new mesh, with the same faces.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)     # 162 vertices, radius 1, A = 2
+    >>> from distortions.noise import impulse
+    >>> noisy = impulse(sphere, r=10, sigma=1.0, rng=np.random.default_rng(0))
+    >>> int((noisy.vertices != sphere.vertices).any(axis=1).sum())   # round(10 % of 162)
+    16
+    """
     v = np.array(mesh.vertices, dtype=np.float64)
     count = round_half_up(r * len(v) / 100.0)
     chosen = rng.choice(len(v), size=count, replace=False)
@@ -20,6 +47,31 @@ def impulse(mesh: trimesh.Trimesh, r: float, sigma: float, rng: np.random.Genera
 
 
 def white_noise(mesh: trimesh.Trimesh, sigma: float, rng: np.random.Generator) -> trimesh.Trimesh:
-    """Displace every vertex by N(0, (σ·A/100)²) noise per coordinate."""
+    """White noise: displace every vertex by N(0, (σ·A/100)²) noise per coordinate
+    (A = ``mesh_scale(mesh)``).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        A validated mesh (``distortions.apply`` validates any input); never modified.
+    sigma : float
+        Standard deviation of the noise, percent of A.
+    rng : numpy.random.Generator
+        The seeded random stream.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A new mesh, with the same faces.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)     # 162 vertices, radius 1, A = 2
+    >>> from distortions.noise import white_noise
+    >>> noisy = white_noise(sphere, sigma=1.0, rng=np.random.default_rng(0))
+    >>> round(float((noisy.vertices - sphere.vertices).std()), 3)   # 1 % of A = 0.02
+    0.02
+    """
     v = np.asarray(mesh.vertices, dtype=np.float64)
     return new_mesh(v + rng.normal(0.0, sigma * mesh_scale(mesh) / 100.0, size=v.shape), mesh.faces)

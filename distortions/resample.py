@@ -12,12 +12,46 @@ from .sampling import poisson_disk_sample
 def poisson_reconstruction(
     mesh: trimesh.Trimesh, s: float, depth: int, rng: np.random.Generator, cap: float = 0.0
 ) -> trimesh.Trimesh:
-    """Screened Poisson surface of round(s·N) Poisson-disk samples (N = vertex count).
+    """Poisson reconstruction noise: the screened Poisson surface of round(s·N) Poisson-disk
+    samples of the mesh (N = its vertex count).
 
     Each sample carries the normal of the face it lies on. pymeshlab runs single-threaded
-    (``threads=1``), the only setting in which it is repeatable; unreferenced vertices are dropped.
-    ``cap > 0``: a surface of more than round(cap·N) vertices is then decimated to at most that
-    many (:func:`decimate_vertices`); 0 keeps the surface as reconstructed.
+    (``threads=1``), the only setting in which it is repeatable; unreferenced vertices are
+    dropped.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        A validated mesh (``distortions.apply`` validates any input); never modified.
+    s : float
+        Samples per vertex of the mesh.
+    depth : int
+        Octree depth of the screened Poisson reconstruction.
+    rng : numpy.random.Generator
+        The seeded random stream.
+    cap : float
+        Above 0: a surface of more than round(cap·N) vertices is decimated to at most that many
+        (``decimate_vertices``); 0 keeps the surface as reconstructed.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A new mesh, of its own connectivity.
+
+    Raises
+    ------
+    ValueError
+        The reconstruction produced no surface (too few samples).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)     # 162 vertices, radius 1, A = 2
+    >>> from distortions.resample import poisson_reconstruction
+    >>> rebuilt = poisson_reconstruction(sphere, s=1.0, depth=6, rng=np.random.default_rng(0),
+    ...                                  cap=1.0)
+    >>> len(rebuilt.vertices) <= len(sphere.vertices)
+    True
     """
     import pymeshlab  # heavy; only this distortion needs it
 
@@ -41,11 +75,33 @@ def poisson_reconstruction(
 
 
 def decimate(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
-    """Quadric edge-collapse decimation to ``faces`` triangles (fast-simplification).
+    """Lower resolution: quadric edge-collapse decimation to ``faces`` triangles
+    (fast-simplification).
 
     fast-simplification reaches the target exactly on the meshes tried (closed and open).
-    A mesh already at or below the target comes back as an unchanged copy with
-    ``metadata["noop"] = True``.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        A validated mesh (``distortions.apply`` validates any input); never modified.
+    faces : int
+        The target face count.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A new mesh of ``faces`` triangles; a mesh already at or below the target comes back as an
+        unchanged copy with ``metadata["noop"] = True``.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)     # 162 vertices, radius 1, A = 2
+    >>> from distortions.resample import decimate
+    >>> len(decimate(sphere, 100).faces)
+    100
+    >>> decimate(sphere, 1000).metadata["noop"]
+    True
     """
     import fast_simplification
 

@@ -28,7 +28,37 @@ def umbrella_operator(mesh: trimesh.Trimesh) -> sp.csr_matrix:
 
 
 def taubin(mesh: trimesh.Trimesh, iterations: int, lam: float, mu: float) -> trimesh.Trimesh:
-    """``iterations`` Taubin λ/μ iterations (each: one λ step, then one μ step)."""
+    """Smoothness: ``iterations`` Taubin λ/μ iterations (each one λ step, then one μ step) with
+    the umbrella operator (``umbrella_operator``: the mean of the neighbours minus the vertex).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        A validated mesh (``distortions.apply`` validates any input); never modified.
+    iterations : int
+        Taubin iterations.
+    lam : float
+        The shrinking factor λ > 0.
+    mu : float
+        The inflating factor μ < 0 (|μ| > λ).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A new mesh, with the same faces.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)     # 162 vertices, radius 1, A = 2
+    >>> from distortions.noise import white_noise
+    >>> from distortions.smoothing import taubin
+    >>> noisy = white_noise(sphere, sigma=1.0, rng=np.random.default_rng(0))
+    >>> smooth = taubin(noisy, iterations=10, lam=0.5, mu=-0.53)
+    >>> radius_spread = lambda m: float(np.linalg.norm(m.vertices, axis=1).std())
+    >>> round(radius_spread(noisy), 4), round(radius_spread(smooth), 4)
+    (0.0207, 0.0087)
+    """
     k = umbrella_operator(mesh)
     v = np.array(mesh.vertices, dtype=np.float64)
     for _ in range(int(iterations)):

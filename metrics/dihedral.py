@@ -105,8 +105,41 @@ def signed_dihedral_angles(vertices, faces, edges=None) -> np.ndarray:
 
 
 def dihedral_error(test, reference) -> float:
-    """Mean |Δφ| over the interior edges, in radians, of two meshes with shared connectivity;
-    raises :class:`MetricNotApplicable` when the connectivity differs."""
+    """Mean change of the signed dihedral angles over the interior edges, in radians.
+
+    Unweighted: not DAME, whose masking and visibility weights are not implemented
+    (docs/metrics.md, ``dihedral_error``). Each |Δφ| is taken the short way round the circle.
+
+    Parameters
+    ----------
+    test, reference : trimesh.Trimesh or (vertices, faces)
+        Two meshes with the same faces and the same number of vertices.
+
+    Returns
+    -------
+    float
+        In [0, π], radians; 0 = the same angles.
+
+    Raises
+    ------
+    metrics.MetricNotApplicable
+        The connectivity differs, or the mesh has no interior edge (the pipeline then reports
+        n/a with the reason).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.dihedral import dihedral_error
+    >>> round(dihedral_error(test, reference), 4)
+    0.0649
+    >>> dihedral_error(trimesh.creation.icosphere(subdivisions=1), reference)
+    Traceback (most recent call last):
+    ...
+    metrics.errors.MetricNotApplicable: needs shared connectivity: the test mesh has 42 vertices, the reference 162
+    """
     vt, vr, f = shared_connectivity(test, reference)
     edges = interior_edges(f)
     if len(edges[0]) == 0:

@@ -165,13 +165,86 @@ def compare(test_mesh: trimesh.Trimesh, reference_mesh: trimesh.Trimesh,
 
 
 def chamfer(test_mesh, reference_mesh, samples=DEFAULT_SAMPLES, seed=DEFAULT_SEED) -> float:
-    """mean(d²) test→ref + mean(d²) ref→test, d = NN distance / D (units of D²)."""
+    """Chamfer distance: mean(d²) test→ref + mean(d²) ref→test, in units of D².
+
+    ``d`` is the distance of a sample to the nearest sample of the other mesh divided by D, the
+    reference's bounding-box diagonal: the **sum** of the two mean **squared** distances
+    (docs/metrics.md, ``chamfer``).
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    samples : int
+        Area-weighted surface samples per mesh (30,000 in the pipeline).
+    seed : int
+        Sampling seed; each mesh's stream is seeded by it and the mesh content.
+
+    Returns
+    -------
+    float
+        ≥ 0, and 0 for two meshes with the same arrays.
+
+    Raises
+    ------
+    ValueError
+        The reference's bounding box has zero size (D = 0).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.distance import chamfer
+    >>> round(chamfer(test, reference, samples=2000), 6)
+    0.00033
+    >>> chamfer(reference, reference, samples=2000)
+    0.0
+    """
     return compare(test_mesh, reference_mesh, samples, seed).chamfer()
 
 
 def fscore(test_mesh, reference_mesh, samples=DEFAULT_SAMPLES, seed=DEFAULT_SEED,
            tau=DEFAULT_TAU) -> float:
-    """Harmonic mean of precision (test→ref d < τ) and recall (ref→test d < τ), τ in units of D."""
+    """F-score: harmonic mean of precision (test→ref d < τ) and recall (ref→test d < τ).
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    samples : int
+        Area-weighted surface samples per mesh (30,000 in the pipeline).
+    seed : int
+        Sampling seed; each mesh's stream is seeded by it and the mesh content.
+    tau : float
+        The threshold as a fraction of D (0.01: 1 % of the reference's diagonal); strictly
+        closer counts.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 0 when precision and recall are both 0.
+
+    Raises
+    ------
+    ValueError
+        The reference's bounding box has zero size (D = 0).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.distance import fscore
+    >>> round(fscore(test, reference, samples=2000), 4)
+    0.4515
+    >>> round(fscore(test, reference, samples=2000, tau=0.02), 4)
+    0.917
+    """
     return compare(test_mesh, reference_mesh, samples, seed).fscore(tau)
 
 
@@ -192,13 +265,76 @@ def directed(source: trimesh.Trimesh, target: trimesh.Trimesh, floor: float = 0.
 
 
 def uhd(test_mesh, reference_mesh) -> float:
-    """The largest distance from the reference's surface to the test surface (point-to-triangle,
-    to within 0.1 %, :mod:`metrics.surface`), in units of D."""
+    """Unidirectional Hausdorff distance: the farthest point of the reference surface from the
+    test surface, in units of D.
+
+    Point-to-surface, as MeshLab's Metro: the exact distance to the test mesh's triangles, the
+    reference's triangles refined until the supremum is known to within 0.1 %
+    (``metrics.surface``); no samples, no seed. Extra material in the test mesh (floating
+    outliers) does not raise it.
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+
+    Returns
+    -------
+    float
+        ≥ 0.
+
+    Raises
+    ------
+    ValueError
+        The reference's bounding box has zero size (D = 0).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.distance import uhd
+    >>> round(uhd(test, reference), 5)
+    0.00805
+    """
     return directed(reference_mesh, test_mesh) / _diagonal(reference_mesh)
 
 
 def hausdorff(test_mesh, reference_mesh) -> float:
-    """The larger of both directed point-to-surface Hausdorff distances, in units of D."""
+    """Symmetric Hausdorff distance: the larger of both directed point-to-surface distances, in
+    units of D.
+
+    Each direction as in ``uhd``; the test→reference direction is refined only where it
+    could exceed the other.
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+
+    Returns
+    -------
+    float
+        ≥ ``uhd(test_mesh, reference_mesh)``.
+
+    Raises
+    ------
+    ValueError
+        The reference's bounding box has zero size (D = 0).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.distance import hausdorff
+    >>> round(hausdorff(test, reference), 5)
+    0.00824
+    """
     ref_to_test = directed(reference_mesh, test_mesh)
     # the other direction only needs refining where it could exceed this one
     return directed(test_mesh, reference_mesh, floor=ref_to_test) / _diagonal(reference_mesh)
@@ -212,19 +348,106 @@ def _diagonal(reference_mesh) -> float:
 
 
 def chamfer_l1(test_mesh, reference_mesh, samples=DEFAULT_SAMPLES, seed=DEFAULT_SEED) -> float:
-    """(mean d test→ref + mean d ref→test) / 2, d = NN distance / D (units of D)."""
+    """Chamfer-L1: (mean d test→ref + mean d ref→test) / 2, d unsquared, in units of D.
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    samples : int
+        Area-weighted surface samples per mesh (30,000 in the pipeline).
+    seed : int
+        Sampling seed; each mesh's stream is seeded by it and the mesh content.
+
+    Returns
+    -------
+    float
+        ≥ 0.
+
+    Raises
+    ------
+    ValueError
+        The reference's bounding box has zero size (D = 0).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.distance import chamfer_l1
+    >>> round(chamfer_l1(test, reference, samples=2000), 5)
+    0.01152
+    """
     return compare(test_mesh, reference_mesh, samples, seed).chamfer_l1()
 
 
 def normal_consistency(test_mesh, reference_mesh, samples=DEFAULT_SAMPLES,
                        seed=DEFAULT_SEED) -> float:
-    """Mean |n · n'| of each sample's face normal and its nearest neighbour's, both directions
-    averaged, in [0, 1] (1 = the same orientation everywhere)."""
+    """Normal consistency: mean |n · n'| of each sample's face normal and its nearest neighbour's.
+
+    A sample's normal is the unit normal of the face it was drawn from (right-hand rule over the
+    face's vertex order); the two directions are averaged.
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    samples : int
+        Area-weighted surface samples per mesh (30,000 in the pipeline).
+    seed : int
+        Sampling seed; each mesh's stream is seeded by it and the mesh content.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 1 = the same orientation everywhere.
+
+    Raises
+    ------
+    ValueError
+        The reference's bounding box has zero size (D = 0).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.distance import normal_consistency
+    >>> round(normal_consistency(test, reference, samples=2000), 4)
+    0.9929
+    """
     return compare(test_mesh, reference_mesh, samples, seed).normal_consistency()
 
 
 def fscore_at(tau: float):
-    """The F-score at the fixed threshold ``tau`` (a fraction of D) as a metric function."""
+    """The F-score at a fixed threshold as a metric function (``fscore_05pct``, ``fscore_2pct``).
+
+    Parameters
+    ----------
+    tau : float
+        The threshold as a fraction of D.
+
+    Returns
+    -------
+    callable
+        ``metric(test_mesh, reference_mesh, samples=30000, seed=0) -> float``: ``fscore``
+        at ``tau``.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.distance import fscore_at
+    >>> fscore_2pct = fscore_at(0.02)
+    >>> round(fscore_2pct(test, reference, samples=2000), 4)
+    0.917
+    """
     def metric(test_mesh, reference_mesh, samples=DEFAULT_SAMPLES, seed=DEFAULT_SEED) -> float:
         return fscore(test_mesh, reference_mesh, samples, seed, tau=tau)
 
@@ -248,8 +471,42 @@ def emd_points(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def emd(test_mesh, reference_mesh, points=DEFAULT_EMD_POINTS, seed=DEFAULT_SEED) -> float:
-    """Mean matched distance of the optimal assignment between ``points`` seeded samples of each
-    mesh, in units of D."""
+    """Earth mover's distance: the mean distance of the exact optimal one-to-one matching of
+    ``points`` seeded samples of each mesh, in units of D.
+
+    The assignment is exact (``scipy.optimize.linear_sum_assignment``), O(points³): about 1 s a
+    pair at 2,048 points, so the metric is opt-in.
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    points : int
+        Area-weighted surface samples per mesh.
+    seed : int
+        Sampling seed; each mesh's stream is seeded by it and the mesh content.
+
+    Returns
+    -------
+    float
+        ≥ 0.
+
+    Raises
+    ------
+    ValueError
+        The reference's bounding box has zero size (D = 0).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.distance import emd
+    >>> round(emd(test, reference, points=256), 4)
+    0.0566
+    """
     diagonal = bbox_diagonal(reference_mesh)
     if not diagonal > 0:
         raise ValueError("reference mesh has a zero-size bounding box (D = 0)")

@@ -159,7 +159,34 @@ def global_roughness(test, reference) -> tuple[float, float]:
 
 
 def fmpd(test, reference) -> float:
-    """FMPD in [0, 1] between two meshes (``trimesh.Trimesh`` or ``(vertices, faces)``);
-    symmetric, needs no shared connectivity, invariant to rigid motion and uniform scaling."""
+    """FMPD (Wang, Torkhani & Montanvert 2012): the difference of two meshes' global roughness.
+
+    ``min(1, 8 · |R(test) − R(reference)|)``, R the area-weighted power-modulated |Laplacian of
+    the Gaussian curvature| (angle defect), as the authors' code computes it (docs/metrics.md,
+    ``fmpd``). Symmetric; needs no shared connectivity; invariant to rigid motion and uniform
+    scaling.
+
+    Parameters
+    ----------
+    test, reference : trimesh.Trimesh or (vertices, faces)
+        The two meshes.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 0 = the same roughness.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.fmpd import fmpd
+    >>> round(fmpd(test, reference), 4)
+    0.7809
+    >>> fmpd(reference, reference)
+    0.0
+    """
     g_test, g_ref = global_roughness(test, reference)
     return float(min(1.0, FMPD_SCALE * abs(g_test - g_ref)))

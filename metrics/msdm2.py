@@ -435,12 +435,47 @@ def _pool(local: np.ndarray) -> float:
 
 def msdm2(test, reference, direction: str = "symmetric", scales: int = 3, *,
           interpolation: str = "mepp2") -> float:
-    """Global MSDM2 of a test mesh against a reference, ≥ 0 (0 = identical, typically below 1).
+    """Global MSDM2 (Lavoué 2011) of a test mesh against a reference, as MEPP2 computes it.
 
-    ``direction="test_to_reference"`` is MEPP2's one-way value (the map on the test mesh, radii
-    from the test mesh's bounding box, pooled by the Minkowski mean of order 3);
-    ``"reference_to_test"`` swaps the roles; ``"symmetric"`` (default, as MEPP2's viewer plugin
-    by default) is the mean of the two. ``interpolation``: see :func:`vertex_distortion`.
+    Differences of local curvature statistics over spherical neighbourhoods at ``scales``
+    radii, each vertex matched to the other mesh by projection, pooled by the Minkowski mean of
+    order 3 (docs/metrics.md, MSDM2).
+
+    Parameters
+    ----------
+    test, reference : trimesh.Trimesh or (vertices, faces)
+        The mesh to score and its reference; any connectivity.
+    direction : {"symmetric", "test_to_reference", "reference_to_test"}
+        ``"test_to_reference"`` is MEPP2's one-way value (the map on the test mesh, radii from
+        the test mesh's bounding box); ``"reference_to_test"`` swaps the roles;
+        ``"symmetric"`` (as MEPP2's viewer plugin by default) is the mean of the two.
+    scales : int
+        How many scales: curvature radii r_i = (0.002 + 0.001 i) × the largest bounding-box
+        side, statistics over spheres of radius 5 r_i, i = 0 .. scales − 1.
+    interpolation : {"mepp2", "barycentric"}
+        How curvature is read at a projected point: MEPP2's (the default), or barycentric.
+
+    Returns
+    -------
+    float
+        ≥ 0, unitless; 0 = identical, typically below 1.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``direction`` or ``interpolation``, or fewer than one scale.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.msdm2 import msdm2
+    >>> round(msdm2(test, reference), 4)
+    0.2735
+    >>> round(msdm2(reference, reference), 12)
+    0.0
     """
     if direction not in DIRECTIONS:
         raise ValueError(f"MSDM2 direction must be one of {DIRECTIONS}, got {direction!r}")

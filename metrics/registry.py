@@ -40,14 +40,55 @@ RESERVED = ("default", "all")   # the words --metrics gives a meaning of its own
 
 @dataclass(frozen=True)
 class Metric:
-    """A registered metric: ``summary`` is its one-phrase meaning for people (tables, ``compare``),
-    ``units`` the unit of its value, ``description`` the exact definition (formula, sampling).
+    """A registered metric, called as ``metric(test, reference, **options) -> float``.
 
-    ``best`` is the value of a mesh against itself (None: 0 when lower is better, else 1);
-    ``invariant`` the changes the value does not depend on, among ``"permutation"`` (of the vertex
-    and face order) and ``"rigid"`` (a rotation and translation of both meshes), to within the
-    relative ``tolerance`` (``shape-grading check-metric`` checks both). ``source`` is None for a
-    built-in, else where the external metric came from (:class:`metrics.sources.Source`)."""
+    Each mesh is a path, a ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair, read and
+    validated by ``meshinput.as_mesh`` before ``function`` sees it; an option the metric does
+    not take raises ``TypeError``.
+
+    Attributes
+    ----------
+    name : str
+        The registry name.
+    lower_is_better : bool
+        Direction of the value; the correlations use −value when True.
+    summary : str
+        Its one-phrase meaning for people (tables, ``compare``).
+    units : str
+        The unit of its value (``"D"``, ``"D²"``, ``"[0, 1]"``, ``"dB"``, ...).
+    description : str
+        The exact definition (formula, sampling).
+    function : callable
+        ``function(test, reference, **options) -> float`` on validated meshes.
+    options : tuple of str
+        The keyword options it takes (``samples``, ``seed``, ``weights``, ...).
+    spectrum : tuple of str or None
+        For SAUCD: the (operator, convention) of its spectra.
+    opt_in : bool
+        Measured only when asked for by name (or ``all``), not by default.
+    revision : int
+        Raised when the definition's values change; recorded for resume.
+    best : float or None
+        The value of a mesh against itself (None: 0 when lower is better, else 1).
+    invariant : tuple of str
+        The changes the value does not depend on, among ``"permutation"`` (of the vertex and
+        face order) and ``"rigid"`` (a rotation and translation of both meshes), to within the
+        relative ``tolerance`` (``shape-grading check-metric`` checks both).
+    tolerance : float
+        The relative tolerance of those invariances.
+    source : metrics.sources.Source or None
+        None for a built-in, else where the external metric came from.
+
+    Examples
+    --------
+    >>> import trimesh, metrics
+    >>> iou = metrics.get("iou")
+    >>> iou.lower_is_better, iou.units, iou.best_value
+    (False, '[0, 1]', 1.0)
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)
+    >>> iou(sphere, (sphere.vertices * 0.9, sphere.faces), resolution=32) < 1
+    True
+    """
     name: str
     lower_is_better: bool
     summary: str
@@ -254,7 +295,40 @@ BUILTIN = tuple(METRICS)   # the names of the built-in metrics, in registry orde
 
 
 def get(name: str) -> Metric:
-    """The registered metric ``name``; an unknown name gets a "did you mean" error."""
+    """The registered metric ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A built-in's name (docs/metrics.md) or one registered with ``register``.
+
+    Returns
+    -------
+    Metric
+        Callable as ``metric(test, reference, **options) -> float``, each mesh a path, a
+        ``trimesh.Trimesh`` or a ``(vertices, faces)`` pair.
+
+    Raises
+    ------
+    metrics.UnknownMetric
+        No metric of that name; the message suggests the closest names ("did you mean").
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh, metrics
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = (reference.vertices + noise, reference.faces)
+    >>> chamfer = metrics.get("chamfer")
+    >>> chamfer.lower_is_better, chamfer.units
+    (True, 'D²')
+    >>> round(chamfer(test, reference, samples=2000), 6)
+    0.00033
+    >>> metrics.get("chamfr")
+    Traceback (most recent call last):
+    ...
+    metrics.errors.UnknownMetric: unknown metric 'chamfr'; did you mean 'chamfer' or ...
+    """
     try:
         return METRICS[name]
     except KeyError:
@@ -289,6 +363,8 @@ def register(name: str, function: Callable[..., float] | None = None, *, lower_i
     invariant : sequence of str
         Among ``"permutation"`` and ``"rigid"``: what the value does not depend on, within the
         relative ``tolerance``; ``shape-grading check-metric`` checks it.
+    tolerance : float
+        The relative tolerance of those invariances (0: exact).
     opt_in : bool
         Measured only when asked for by name, not by default.
     revision : int
@@ -298,7 +374,7 @@ def register(name: str, function: Callable[..., float] | None = None, *, lower_i
     Returns
     -------
     Metric or callable
-        The registered :class:`Metric`; the decorator form returns the function unchanged.
+        The registered ``Metric``; the decorator form returns the function unchanged.
 
     Raises
     ------
@@ -371,7 +447,35 @@ def add(metric: Metric) -> None:
 
 
 def unregister(name: str) -> None:
-    """Remove the external metric ``name`` (a built-in cannot be removed)."""
+    """Remove the external metric ``name`` from the registry.
+
+    Parameters
+    ----------
+    name : str
+        A metric added by ``register`` or a plugin.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    metrics.UnknownMetric
+        No metric of that name.
+    metrics.PluginError
+        ``name`` is a built-in metric, which cannot be removed.
+
+    Examples
+    --------
+    >>> import metrics
+    >>> metrics.register("vertex_count_change", lambda test, reference: abs(
+    ...     len(test.vertices) - len(reference.vertices)), lower_is_better=True,
+    ...     summary="change of the vertex count", units="vertices").name
+    'vertex_count_change'
+    >>> metrics.unregister("vertex_count_change")
+    >>> "vertex_count_change" in metrics.METRICS
+    False
+    """
     metric = get(name)
     if not metric.external:
         raise PluginError(f"metric {name!r} is built in and cannot be unregistered")

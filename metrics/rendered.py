@@ -102,14 +102,74 @@ def psnr(test_images: np.ndarray, reference_images: np.ndarray) -> float:
 
 def render_ssim(test_mesh, reference_mesh, views=DEFAULT_VIEWS,
                 image_size=DEFAULT_IMAGE_SIZE) -> float:
-    """1 − the mean over views of the mean SSIM of the test and reference renders, in [0, 2]."""
+    """1 − the mean over views of the mean SSIM of the test and reference renders.
+
+    Both meshes are drawn by the same cameras, all derived from the reference (module
+    docstring); SSIM as Wang et al. 2004 (scikit-image, an 11×11 Gaussian window of σ = 1.5).
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    views : int
+        Cameras on the reference's bounding sphere, spread evenly (12 in the pipeline).
+    image_size : int
+        Width and height of each grey image, in pixels.
+
+    Returns
+    -------
+    float
+        In [0, 2]; 0 = the same images.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.rendered import render_ssim
+    >>> round(render_ssim(test, reference, views=4, image_size=64), 4)
+    0.0551
+    """
     return float(1.0 - np.mean(ssim_per_view(*_pair(test_mesh, reference_mesh, views,
                                                      image_size))))
 
 
 def render_psnr(test_mesh, reference_mesh, views=DEFAULT_VIEWS,
                 image_size=DEFAULT_IMAGE_SIZE) -> float:
-    """PSNR in dB of the test renders against the reference renders (all views pooled)."""
+    """PSNR of the test renders against the reference renders, all views pooled, in dB.
+
+    ``10 · log10(1 / MSE)``, the MSE over every pixel of every view of ``render_ssim``'s
+    images (grey levels in [0, 1], peak 1).
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    views : int
+        Cameras on the reference's bounding sphere, spread evenly (12 in the pipeline).
+    image_size : int
+        Width and height of each grey image, in pixels.
+
+    Returns
+    -------
+    float
+        In dB, higher is better; ``inf`` when the images are identical.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.rendered import render_psnr
+    >>> round(render_psnr(test, reference, views=4, image_size=64), 2)
+    28.57
+    >>> render_psnr(reference, reference, views=4, image_size=64)
+    inf
+    """
     return psnr(*_pair(test_mesh, reference_mesh, views, image_size))
 
 

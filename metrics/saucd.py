@@ -154,9 +154,53 @@ def knot_masses(test: Spectrum, reference: Spectrum, prune: float = PAPER_PRUNE,
 
 def saucd_from_spectra(test: Spectrum, reference: Spectrum, weights=None,
                        prune: float = PAPER_PRUNE, lowest: int | None = None) -> float:
-    """SAUCD between two spectra; with ``weights`` (20 non-negative numbers), the human-adjusted
-    SAUCD Σ_k w_k·B_k (knots of docs/saucd.md §8, or the authors' bins). The authors' convention clamps
-    the result to [0, 2] (their step 11)."""
+    """SAUCD between two spectra already computed (``metrics.spectrum``).
+
+    The area between the two pruned, normalized spectrum curves (docs/saucd.md §5–7); with
+    ``weights``, the human-adjusted SAUCD Σ_k w_k·B_k (knots of docs/saucd.md §8, or the
+    authors' bins). The authors' convention clamps the result to [0, 2] (their step 11).
+
+    Parameters
+    ----------
+    test, reference : metrics.Spectrum
+        The spectra of the two meshes, of one convention (and in practice one operator).
+    weights : array_like, optional
+        20 non-negative frequency weights (``metrics.load_weights`` reads a weights file); None
+        or all ones: plain SAUCD.
+    prune : float
+        Fraction of the highest-frequency eigenpairs dropped, int(prune·N); 0.001 is the
+        paper's, larger values are this project's robust variants (``saucd_lowpass``: 0.5).
+    lowest : int, optional
+        Keep at most the ``lowest`` lowest-frequency eigenpairs (after ``prune``).
+
+    Returns
+    -------
+    float
+        ≥ 0, lower is more similar; in [0, 2] up to the discretization's sliver (docs/saucd.md).
+
+    Raises
+    ------
+    ValueError
+        Spectra of two conventions, a spectrum without area, ``prune`` outside [0, 1) or
+        ``lowest`` below 2.
+    metrics.WeightsError
+        ``weights`` that are not 20 finite non-negative numbers.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> import metrics
+    >>> from metrics.saucd import saucd_from_spectra
+    >>> test_spectrum, reference_spectrum = metrics.spectrum(test), metrics.spectrum(reference)
+    >>> round(saucd_from_spectra(test_spectrum, reference_spectrum), 4)
+    0.1456
+    >>> round(saucd_from_spectra(test_spectrum, reference_spectrum,
+    ...                          weights=np.linspace(0, 2, 20)), 4)
+    0.1092
+    """
     if weights is None:
         score = float(segment_areas(*difference_on_grid(test, reference, prune, lowest)).sum())
     else:
@@ -167,8 +211,63 @@ def saucd_from_spectra(test: Spectrum, reference: Spectrum, weights=None,
 def saucd(test_mesh, reference_mesh, weights=None, operator: str = "cotan", cache_dir=None,
           max_vertices: int | None = None, convention: str = "saucd",
           prune: float = PAPER_PRUNE, lowest: int | None = None) -> float:
-    """SAUCD between two meshes (lower is more similar), see saucd_from_spectra; ``convention``
-    is ``"saucd"`` (docs/saucd.md) or ``"authors"`` (their published code, float64)."""
+    """SAUCD, the Spectrum AUC Difference of two meshes (Luan et al., CVPR 2024).
+
+    The exact spectrum of each mesh's Laplacian (dense, all N eigenvalues and the coordinates'
+    projections on the eigenvectors), pruned and normalized, then the area between the two
+    curves (docs/saucd.md). ``metrics.get("saucd")`` and its siblings call this with their
+    operator, convention and pruning.
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh or (vertices, faces)
+        The two meshes; any connectivity.
+    weights : array_like, optional
+        20 non-negative frequency weights (the human-adjusted SAUCD); None: plain SAUCD.
+    operator : {"cotan", "topology"}
+        The revised cotan Laplacian (``saucd``) or the graph Laplacian (``saucd_topo``).
+    cache_dir : str or path, optional
+        A folder of cached spectra (default: ``SHAPE_GRADING_CACHE``, else none).
+    max_vertices : int, optional
+        Vertex limit of the dense solve (default: ``SHAPE_GRADING_MAX_VERTICES``, else 20,000).
+    convention : {"saucd", "authors"}
+        The paper's definition (docs/saucd.md) or the authors' published code, in float64
+        (docs/saucd-conventions.md).
+    prune : float
+        Fraction of the highest-frequency eigenpairs dropped, int(prune·N); 0.001 is the
+        paper's, larger values are this project's robust variants (``saucd_lowpass``: 0.5).
+    lowest : int, optional
+        Keep at most the ``lowest`` lowest-frequency eigenpairs (after ``prune``).
+
+    Returns
+    -------
+    float
+        ≥ 0, lower is more similar, 0 for the same mesh; in [0, 2] up to the discretization's
+        sliver.
+
+    Raises
+    ------
+    metrics.MeshTooLarge
+        A mesh above the vertex limit (the message estimates memory and time).
+    ValueError
+        An unknown operator or convention, a degenerate mesh, or a bad ``prune``/``lowest``.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> import metrics
+    >>> round(metrics.saucd(test, reference), 4)
+    0.1456
+    >>> round(metrics.saucd(test, reference, operator="topology"), 4)
+    0.1791
+    >>> round(metrics.saucd(test, reference, convention="authors"), 4)
+    0.1472
+    >>> metrics.saucd(reference, reference)
+    0.0
+    """
     test, reference = (spectrum(mesh, operator, cache_dir=cache_dir, max_vertices=max_vertices,
                                 convention=convention) for mesh in (test_mesh, reference_mesh))
     return saucd_from_spectra(test, reference, weights, prune, lowest)

@@ -218,11 +218,52 @@ def shared_cache(cache_dir=None) -> SpectrumCache | None:
 
 def spectrum(mesh, operator: str = "cotan", cache_dir=None, max_vertices: int | None = None,
              convention: str = "saucd") -> Spectrum:
-    """Spectrum of a mesh (docs/saucd.md §4, or the authors' convention), through the on-disk cache when
-    one is configured.
+    """The spectrum of a mesh's Laplacian (docs/saucd.md §4), through the on-disk cache when one
+    is configured.
 
-    Cache folder: ``cache_dir``, else env SHAPE_GRADING_CACHE, else no cache.
-    Vertex limit: ``max_vertices``, else env SHAPE_GRADING_MAX_VERTICES, else 20,000.
+    All N eigenvalues and the amplitudes F_k = ‖u_kᵀ X‖ of the coordinates X on each
+    eigenvector, by a dense LAPACK reduction that never forms the N×N eigenvectors; a mesh of
+    several connected components is solved block by block.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh or (vertices, faces)
+        The mesh.
+    operator : {"cotan", "topology"}
+        The revised cotan Laplacian or the graph Laplacian D − A (the authors' convention: their
+        operators).
+    cache_dir : str or path, optional
+        Cache folder; default: the environment variable ``SHAPE_GRADING_CACHE``, else no cache.
+    max_vertices : int, optional
+        Vertex limit; default: ``SHAPE_GRADING_MAX_VERTICES``, else 20,000.
+    convention : {"saucd", "authors"}
+        The paper's definition or the authors' published code.
+
+    Returns
+    -------
+    metrics.Spectrum
+        ``eigenvalues`` ascending (1/units² for cotan, dimensionless for topology),
+        ``amplitudes`` one per eigenvalue, ``conditioning`` (faces dropped, smallest face-area
+        ratio, eigenvalue ratio, a warning where the spectrum looks ill-conditioned).
+
+    Raises
+    ------
+    metrics.MeshTooLarge
+        Above the vertex limit.
+    ValueError
+        An unknown operator or convention.
+
+    Examples
+    --------
+    >>> import trimesh, metrics
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)
+    >>> s = metrics.spectrum(sphere)
+    >>> len(s.eigenvalues), s.convention, bool(abs(s.eigenvalues[0]) < 1e-9)
+    (162, 'saucd', True)
+    >>> round(float(s.eigenvalues[1]), 4)        # the unit sphere's first non-zero: l(l + 1) = 2
+    1.9973
+    >>> s.conditioning.faces_dropped, s.conditioning.warning
+    (0, '')
     """
     cache = shared_cache(cache_dir)
     if cache is None:

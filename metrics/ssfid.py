@@ -123,7 +123,44 @@ def frechet_distance(mu1, sigma1, mu2, sigma2, eps: float = 1e-6) -> float:
 
 
 def ssfid(test_mesh, reference_mesh, weights=None, resolution: int = DEFAULT_RESOLUTION) -> float:
-    """SSFID between the two solids on one cubic ``resolution``³ grid (128³ as published)."""
+    """Single-shape FID between the two solids on one cubic ``resolution``³ grid.
+
+    The Fréchet distance between Gaussians fitted to the layer-2 features of Wu & Zheng's 3D
+    ShapeNet classifier (2022) on each solid's voxels (docs/metrics.md, ``ssfid``). The weights
+    file is the user's to supply; nothing is downloaded.
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    weights : str or path, optional
+        The classifier's weights ``Clsshapenet_128.pth``; default: the environment variable
+        ``SHAPE_GRADING_SSFID_WEIGHTS``.
+    resolution : int
+        Voxels per axis (128 as published).
+
+    Returns
+    -------
+    float
+        ≥ 0, unitless.
+
+    Raises
+    ------
+    metrics.MetricUnavailable
+        No weights file given or found (the metric is then reported as unavailable, never
+        guessed).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from metrics.ssfid import ssfid
+    >>> sphere = trimesh.creation.icosphere(subdivisions=2)
+    >>> ssfid(sphere, sphere, weights="no/such/Clsshapenet_128.pth")
+    Traceback (most recent call last):
+    ...
+    metrics.errors.MetricUnavailable: no/such/Clsshapenet_128.pth: ssfid weights file not found ...
+    """
     model = load_classifier(weights)
     grid = union_grid([test_mesh, reference_mesh], resolution, cubic=True)
     mu1, s1 = feature_statistics(solid_voxels(test_mesh, grid), model)

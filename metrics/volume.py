@@ -135,7 +135,35 @@ def solid_voxels(mesh: trimesh.Trimesh, grid: Grid) -> np.ndarray:
 
 
 def iou(test_mesh, reference_mesh, resolution: int = DEFAULT_RESOLUTION) -> float:
-    """Volumetric IoU of the two solids on one ``resolution``³ grid over the union of their boxes."""
+    """Volumetric IoU of the two solids on one ``resolution``³ grid over the union of their boxes.
+
+    A solid is its surface voxels plus its filled interior (module docstring); no randomness.
+
+    Parameters
+    ----------
+    test_mesh, reference_mesh : trimesh.Trimesh
+        The mesh to score and its reference, validated (``metrics.get(name)`` also takes paths
+        and ``(vertices, faces)`` pairs).
+    resolution : int
+        Voxels per axis of the shared grid (128 in the pipeline).
+
+    Returns
+    -------
+    float
+        |A ∩ B| / |A ∪ B| of the two voxel solids, in [0, 1]; 1 = the same voxels.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> test = trimesh.Trimesh(reference.vertices + noise, reference.faces)
+    >>> from metrics.volume import iou
+    >>> round(iou(test, reference, resolution=32), 4)
+    0.9784
+    >>> iou(reference, reference, resolution=32)
+    1.0
+    """
     grid = union_grid([test_mesh, reference_mesh], resolution)
     a = solid_voxels(test_mesh, grid)
     b = solid_voxels(reference_mesh, grid)

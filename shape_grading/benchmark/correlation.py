@@ -117,7 +117,42 @@ def goodness(values, lower_is_better: bool) -> np.ndarray:
 
 
 def correlate(values, human, lower_is_better: bool) -> dict[str, float]:
-    """PLCC, SROCC and KROCC between a metric's goodness and the human scores (NaN = n/a)."""
+    """PLCC, SROCC and KROCC between a metric's goodness and the human scores.
+
+    The goodness is −value for a lower-is-better metric, so +1 always means "orders the meshes
+    as people do". SROCC ranks ties by their average rank; KROCC is Kendall's tau-b.
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        The metric's values on n meshes.
+    human : array_like, shape (n,)
+        The human scores of the same meshes (``miu``: higher = better).
+    lower_is_better : bool
+        The metric's direction.
+
+    Returns
+    -------
+    dict
+        ``{"plcc", "srocc", "krocc"}`` → float in [−1, 1]; NaN (n/a) when either input is
+        constant or n < 3.
+
+    Raises
+    ------
+    ValueError
+        Inputs of different shapes, not 1-D, or not finite (drop and count the meshes without
+        a value or a score first).
+
+    Examples
+    --------
+    >>> from shape_grading.benchmark.correlation import correlate
+    >>> human = [4.5, 3.9, 3.1, 2.2, 1.4, 1.0]           # miu of six meshes, higher = better
+    >>> chamfer = [0.001, 0.002, 0.004, 0.003, 0.009, 0.02]
+    >>> {k: round(v, 4) for k, v in correlate(chamfer, human, lower_is_better=True).items()}
+    {'plcc': 0.8167, 'srocc': 0.9429, 'krocc': 0.8667}
+    >>> correlate(chamfer[:2], human[:2], lower_is_better=True)
+    {'plcc': nan, 'srocc': nan, 'krocc': nan}
+    """
     x = goodness(values, lower_is_better)
     y = np.asarray(human, dtype=float)
     if x.shape != y.shape or x.ndim != 1:
@@ -182,6 +217,27 @@ def plcc_logistic(good: np.ndarray, human: np.ndarray) -> float:
     the wrong way cannot score well, with b2 ≤ ``MAX_LOGISTIC_SLOPE`` (a near step). The start is
     the best point of a (b2, b3) grid (the model is linear in b1, b4, b5 there), refined by
     bounded ``curve_fit``. NaN when the input or the fitted curve is constant.
+
+    Parameters
+    ----------
+    good : array_like, shape (n,)
+        The metric's goodness (−value for a lower-is-better metric).
+    human : array_like, shape (n,)
+        The human scores.
+
+    Returns
+    -------
+    float
+        In [−1, 1]; NaN when n < 6, either input is constant, or the fitted curve is.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shape_grading.benchmark.correlation import plcc_logistic
+    >>> human = [4.5, 3.9, 3.1, 2.2, 1.4, 1.0]           # miu of six meshes, higher = better
+    >>> chamfer = [0.001, 0.002, 0.004, 0.003, 0.009, 0.02]
+    >>> round(plcc_logistic(-np.array(chamfer), np.array(human)), 4)
+    0.9484
     """
     x, y = np.asarray(good, float), np.asarray(human, float)
     if x.size < 6 or np.ptp(x) == 0 or np.ptp(y) == 0:
@@ -453,7 +509,51 @@ class Benchmark:
 def benchmark(measure_table: pd.DataFrame, human_scores: pd.DataFrame,
               lower_is_better: dict[str, bool] | None = None, *, n_boot: int = 1000,
               seed: int = 0) -> pd.DataFrame:
-    """Tidy correlation table (see :class:`Benchmark`)."""
+    """The tidy correlation table of every metric against the human scores, per object and on
+    average over the objects (docs/tournament.md, From scores to the report).
+
+    Parameters
+    ----------
+    measure_table : pandas.DataFrame
+        Columns object, kind, level, metric, value (and error: measure's ``unavailable: ...``
+        and ``n/a: ...`` cells), as ``measure`` writes it.
+    human_scores : pandas.DataFrame
+        Columns object, kind, level, miu (higher = better), as ``scores`` writes it.
+    lower_is_better : dict, optional
+        Metric → direction; default: the metric registry's.
+    n_boot : int
+        Bootstrap resamples of the meshes within each object, for the 95 % intervals (0: none).
+    seed : int
+        The resamples' seed (the same resamples for every metric).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per metric × object (and ``average``) × criterion (plcc, srocc, krocc,
+        plcc_logistic): value, n, n_missing, n_na, ci_low, ci_high, note; an undefined
+        correlation is NaN with its reason in ``note``, and counts as 0 in the average.
+
+    Raises
+    ------
+    ValueError
+        A table without the columns it needs.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from shape_grading.benchmark.correlation import benchmark
+    >>> human = [4.5, 3.9, 3.1, 2.2, 1.4, 1.0]           # miu of six meshes, higher = better
+    >>> chamfer = [0.001, 0.002, 0.004, 0.003, 0.009, 0.02]
+    >>> meshes = {"object": "ball", "kind": "whiteNoise", "level": range(1, 7)}
+    >>> measure = pd.DataFrame({**meshes, "metric": "chamfer", "value": chamfer})
+    >>> scores = pd.DataFrame({**meshes, "miu": human})
+    >>> table = benchmark(measure, scores, {"chamfer": True}, n_boot=200)
+    >>> average = table[table.object == "average"].set_index("criterion")
+    >>> average["value"].round(4).to_dict()
+    {'plcc': 0.8167, 'srocc': 0.9429, 'krocc': 0.8667, 'plcc_logistic': 0.9484}
+    >>> average.loc["srocc", ["ci_low", "ci_high"]].round(3).tolist()
+    [0.515, 1.0]
+    """
     return Benchmark(measure_table, human_scores, lower_is_better, n_boot=n_boot,
                      seed=seed).table()
 

@@ -50,9 +50,38 @@ class Group:
 
 
 def stimulus_table(bench: Benchmark) -> pd.DataFrame:
-    """One row per metric and stimulus that has both a value and a human score: metric, object,
-    kind, level, goodness (the signed metric value, higher = better) and human (miu); in the
-    benchmark's metric and object order. Metrics unavailable on an object contribute nothing."""
+    """One row per metric and stimulus that has both a value and a human score.
+
+    Parameters
+    ----------
+    bench : Benchmark
+        The per-object benchmark (``shape_grading.benchmark.correlation.Benchmark``) of the
+        measure table and the human scores.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns metric, object, kind, level, goodness (the signed metric value, higher =
+        better) and human (miu), in the benchmark's metric and object order. Metrics
+        unavailable on an object contribute nothing.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from shape_grading.benchmark.correlation import Benchmark
+    >>> from shape_grading.benchmark.pooled import kind_groups, pooled, stimulus_table
+    >>> rows = [("ball", "whiteNoise", 1, 0.001, 4.6), ("ball", "whiteNoise", 2, 0.003, 3.2),
+    ...         ("ball", "smoothness", 1, 0.002, 4.1), ("ball", "smoothness", 2, 0.008, 1.9),
+    ...         ("box", "whiteNoise", 1, 0.002, 4.4), ("box", "whiteNoise", 2, 0.006, 2.8),
+    ...         ("box", "smoothness", 1, 0.001, 4.0), ("box", "smoothness", 2, 0.004, 2.5)]
+    >>> meshes = pd.DataFrame(rows, columns=["object", "kind", "level", "value", "miu"])
+    >>> bench = Benchmark(meshes.assign(metric="chamfer"), meshes, {"chamfer": True}, n_boot=0)
+    >>> stimulus_table(bench).head(3)
+        metric object        kind  level  goodness  human
+    0  chamfer   ball  whiteNoise      1    -0.001    4.6
+    1  chamfer   ball  whiteNoise      2    -0.003    3.2
+    2  chamfer   ball  smoothness      1    -0.002    4.1
+    """
     parts = []
     for (metric, obj), cell in bench.cells.items():
         if cell.unavailable or not cell.x.size:
@@ -66,7 +95,33 @@ def stimulus_table(bench: Benchmark) -> pd.DataFrame:
 
 
 def kind_groups(stimuli: pd.DataFrame) -> list[Group]:
-    """``all``, then one group per distortion kind (in table order) when there are several."""
+    """The default groups: ``all``, then one group per distortion kind (in table order) when
+    there are several.
+
+    Parameters
+    ----------
+    stimuli : pandas.DataFrame
+        A ``stimulus_table``.
+
+    Returns
+    -------
+    list of Group
+        Each with its ``name`` and ``select`` (the stimulus table → a boolean mask of its rows).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from shape_grading.benchmark.correlation import Benchmark
+    >>> from shape_grading.benchmark.pooled import kind_groups, pooled, stimulus_table
+    >>> rows = [("ball", "whiteNoise", 1, 0.001, 4.6), ("ball", "whiteNoise", 2, 0.003, 3.2),
+    ...         ("ball", "smoothness", 1, 0.002, 4.1), ("ball", "smoothness", 2, 0.008, 1.9),
+    ...         ("box", "whiteNoise", 1, 0.002, 4.4), ("box", "whiteNoise", 2, 0.006, 2.8),
+    ...         ("box", "smoothness", 1, 0.001, 4.0), ("box", "smoothness", 2, 0.004, 2.5)]
+    >>> meshes = pd.DataFrame(rows, columns=["object", "kind", "level", "value", "miu"])
+    >>> bench = Benchmark(meshes.assign(metric="chamfer"), meshes, {"chamfer": True}, n_boot=0)
+    >>> [group.name for group in kind_groups(stimulus_table(bench))]
+    ['all', 'whiteNoise', 'smoothness']
+    """
     groups = [Group(ALL, lambda t: np.ones(len(t), bool))]
     kinds = list(dict.fromkeys(stimuli["kind"]))
     if len(kinds) > 1:
@@ -147,12 +202,12 @@ def _boot(x: np.ndarray, y: np.ndarray, objects: np.ndarray, n_boot: int, seed: 
 
 def pooled(stimuli: pd.DataFrame, groups: list[Group], *, n_boot: int = 1000,
            seed: int = 0) -> pd.DataFrame:
-    """The tidy pooled table: one row per group × metric × criterion (:data:`COLUMNS`).
+    """The tidy pooled table: one row per group × metric × criterion (``COLUMNS``).
 
     Parameters
     ----------
     stimuli : DataFrame
-        :func:`stimulus_table` (or any table with its columns).
+        ``stimulus_table`` (or any table with its columns).
     groups : list of Group
         The groups, in the order the tables show them.
     n_boot, seed : int
@@ -164,6 +219,25 @@ def pooled(stimuli: pd.DataFrame, groups: list[Group], *, n_boot: int = 1000,
         ``value`` NaN with the reason in ``note`` where a correlation is undefined; ``n`` the
         stimuli pooled, ``n_objects`` their objects; ``ci_low``/``ci_high`` the 95 % bootstrap
         interval (NaN for ``plcc_logistic`` and without bootstrap).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from shape_grading.benchmark.correlation import Benchmark
+    >>> from shape_grading.benchmark.pooled import kind_groups, pooled, stimulus_table
+    >>> rows = [("ball", "whiteNoise", 1, 0.001, 4.6), ("ball", "whiteNoise", 2, 0.003, 3.2),
+    ...         ("ball", "smoothness", 1, 0.002, 4.1), ("ball", "smoothness", 2, 0.008, 1.9),
+    ...         ("box", "whiteNoise", 1, 0.002, 4.4), ("box", "whiteNoise", 2, 0.006, 2.8),
+    ...         ("box", "smoothness", 1, 0.001, 4.0), ("box", "smoothness", 2, 0.004, 2.5)]
+    >>> meshes = pd.DataFrame(rows, columns=["object", "kind", "level", "value", "miu"])
+    >>> bench = Benchmark(meshes.assign(metric="chamfer"), meshes, {"chamfer": True}, n_boot=0)
+    >>> stimuli = stimulus_table(bench)
+    >>> table = pooled(stimuli, kind_groups(stimuli), n_boot=200, seed=0)
+    >>> srocc = table[table.criterion == "srocc"].set_index("group")
+    >>> srocc[["value", "n", "n_objects"]].round(4).to_dict("index")["all"]
+    {'value': 0.8675, 'n': 8, 'n_objects': 2}
+    >>> srocc.loc["all", ["ci_low", "ci_high"]].round(3).tolist()
+    [0.287, 1.0]
     """
     rows = []
     metrics = list(dict.fromkeys(stimuli["metric"]))

@@ -207,26 +207,70 @@ def score_pair(test, reference, names, options, resolution=None, max_vertices=No
 def compare(test, reference, metrics="default", *, samples=30_000, seed=0, saucd_weights=None,
             ssfid_weights=None, saucd_resolution=None, max_vertices=None, cache_dir=None,
             progress=False, metric_modules=()) -> dict:
-    """Score ``test`` against ``reference`` with ``metrics`` ("default": all but the opt-in
-    ones; "all"; or a list / comma string).
+    """Score ``test`` against ``reference`` with every metric that can run, or those named.
 
-    Returns ``{"test", "reference", "values": {metric: float or None}, "lower_is_better":
-    {metric: bool}, "external": {metric: source}, "errors": {metric: message}, "seconds":
-    {metric: s}, "saucd": {"resolution", "test": {...}, "reference": {...}}}``: ``external``
-    gives, for each metric registered from outside this package, where it came from (its
-    distribution and version, or its file's sha256); ``errors`` holds every metric without a value
-    (``"unavailable: ..."`` when it cannot run here, ``"n/a: ..."`` when it is not defined for
-    this pair, e.g. a connectivity-bound metric on meshes of different connectivity); the ``saucd`` diagnostics give each mesh's
-    vertex and face counts, the vertex count its spectrum used, and per operator the spectrum's
-    conditioning (``faces_dropped``, ``min_face_area_ratio``, ``eigenvalue_ratio``, ``warning``).
+    Parameters
+    ----------
+    test, reference : str, path, trimesh.Trimesh or (vertices, faces)
+        The mesh to score (say a reconstruction) and its reference (the ground truth), read by
+        the one loader (``meshinput.as_mesh``).
+    metrics : str or list of str
+        ``"default"`` (every registered metric but the opt-in ones), ``"all"``, or names as a
+        list or a comma-separated string (docs/metrics.md).
+    samples, seed : int
+        Surface samples per mesh and their seed, for the sampled distance metrics.
+    saucd_weights : str or path, optional
+        A weights file for ``saucd_weighted`` (default: all ones).
+    ssfid_weights : str or path, optional
+        ``Clsshapenet_128.pth`` for ``ssfid`` (default: ``SHAPE_GRADING_SSFID_WEIGHTS``; without
+        it ssfid is unavailable).
+    saucd_resolution : int, optional
+        Decimate each mesh above this many vertices for the spectral metrics only.
+    max_vertices : int, optional
+        The SAUCD vertex limit (default 20,000, or ``SHAPE_GRADING_MAX_VERTICES``).
+    cache_dir : str or path, optional
+        A spectrum cache folder.
+    progress : bool
+        A progress bar on stderr.
+    metric_modules : sequence of str
+        Modules or ``.py`` files that register metrics of one's own; installed plugins and
+        metrics registered with ``metrics.register`` need none.
 
-    Options: ``samples``/``seed`` (distance metrics), ``saucd_weights`` (weights file for
-    saucd_weighted), ``ssfid_weights`` (Clsshapenet_128.pth, or env SHAPE_GRADING_SSFID_WEIGHTS),
-    ``saucd_resolution`` (decimate for the spectral metrics), ``max_vertices`` (SAUCD limit),
-    ``cache_dir`` (spectrum cache folder), ``progress`` (a progress bar on stderr),
-    ``metric_modules`` (modules or ``.py`` files registering metrics of one's own; installed
-    plugins and metrics registered with ``metrics.register`` need none). Bad input raises
-    ``ShapeGradingError``.
+    Returns
+    -------
+    dict
+        ``"test"`` and ``"reference"`` (the paths, or the input's type); ``"values"``: metric →
+        float, or None where it has no value; ``"lower_is_better"``: metric → bool;
+        ``"external"``: for each metric registered from outside this package, where it came
+        from (its distribution and version, or its file's sha256); ``"errors"``: metric →
+        message for every metric without a value (``"unavailable: ..."`` when it cannot run
+        here, ``"n/a: ..."`` when it is not defined for this pair, e.g. a connectivity-bound
+        metric on meshes of different connectivity); ``"seconds"``: metric → seconds;
+        ``"saucd"``: each mesh's vertex and face counts, the vertex count its spectrum used, and
+        per operator the spectrum's conditioning (``faces_dropped``, ``min_face_area_ratio``,
+        ``eigenvalue_ratio``, ``warning``).
+
+    Raises
+    ------
+    shape_grading.errors.ShapeGradingError
+        Bad input: a mesh that cannot be read, an unknown metric, a mesh above the SAUCD limit
+        without ``saucd_resolution``, a metric module that cannot be loaded. A metric that
+        fails on this pair does not raise: its error is in ``"errors"``.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh, shape_grading
+    >>> reference = trimesh.creation.icosphere(subdivisions=2)
+    >>> noise = np.random.default_rng(0).normal(0, 0.01, reference.vertices.shape)
+    >>> result = shape_grading.compare((reference.vertices + noise, reference.faces), reference,
+    ...                                metrics="saucd,chamfer", samples=2000)
+    >>> {name: round(value, 6) for name, value in result["values"].items()}
+    {'chamfer': 0.00033, 'saucd': 0.145639}
+    >>> result["lower_is_better"]
+    {'chamfer': True, 'saucd': True}
+    >>> coarse = trimesh.creation.icosphere(subdivisions=1)
+    >>> shape_grading.compare(coarse, reference, metrics="dihedral_error")["errors"]
+    {'dihedral_error': 'n/a: needs shared connectivity: the test mesh has 42 vertices, the reference 162'}
     """
     load_plugins(metric_modules)
     names = parse_metrics(metrics)

@@ -305,11 +305,50 @@ def _unbounded(x: np.ndarray) -> np.ndarray:
 
 def jod_scale(counts, prior: str = "gaussian", regularization: str = "mean0",
               initial=None) -> np.ndarray:
-    """N JOD values from an N x N count matrix (``counts[i, j]`` = times i was chosen over j).
+    """JOD scores of N conditions from their pairwise comparisons, as pwcmp's ``pw_scale``.
 
-    ``prior``: "gaussian" (pwcmp's default) or "none"; ``regularization``: "mean0" (a small
-    penalty holds the mean at 0) or "fix0" (the first condition is 0). ``initial``: starting
-    scores (default all zeros, as pwcmp). Unit: JOD (1 = 75 % preference).
+    Thurstone Case V maximum likelihood (a posterior maximum with the prior): the probability
+    that i is chosen over j is Phi((q_i − q_j) / 1.4826), so 1 JOD means 75 % of answers prefer
+    the better condition (module docstring; docs/pairwise.md).
+
+    Parameters
+    ----------
+    counts : array_like, shape (N, N)
+        ``counts[i, j]``: how many times i was chosen over j (non-negative integers).
+    prior : {"gaussian", "none"}
+        pwcmp's default prior, or none (pure maximum likelihood).
+    regularization : {"mean0", "fix0"}
+        A small penalty holds the mean at 0, or the first condition is 0.
+    initial : array_like, shape (N,), optional
+        Starting scores (default all zeros, as pwcmp).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        The scores, in JOD.
+
+    Raises
+    ------
+    shape_grading.errors.ShapeGradingError
+        A matrix that is not square counts, fewer than 2 conditions, an unknown prior or
+        regularization, or (``prior="none"``) comparisons with no finite maximum.
+
+    Warns
+    -----
+    JODWarning
+        A disconnected comparison graph (joined as pwcmp does), or a posterior without a maximum.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shape_grading.study.jod import jod_scale
+    >>> counts = np.array([[0, 8, 9],      # condition 0 chosen 8 times over 1, 9 over 2
+    ...                    [2, 0, 7],
+    ...                    [1, 3, 0]])
+    >>> jod_scale(counts).round(3)
+    array([ 1.036, -0.149, -0.887])
+    >>> jod_scale(counts, regularization="fix0").round(3)
+    array([ 0.   , -1.185, -1.923])
     """
     return jod_fit(counts, prior, regularization, initial)[0]
 
