@@ -46,6 +46,7 @@ nav:
       - The report: report.md
       - Pairwise analysis: pairwise.md
   - Using the toolkit:
+      - Running the pipeline: pipeline.md
       - Scoring your own meshes: compare.md
       - Benchmarking your own metric: your-metric.md
       - Human-rated datasets: human-rated-datasets.md

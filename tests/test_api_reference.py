@@ -95,11 +95,12 @@ def test_a_documented_object_has_numpydoc_sections_and_examples_that_run(name):
 
 def test_the_documentation_site_builds_strictly(tmp_path):
     site = tmp_path / "site"
-    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet",
+    # not --quiet: it hides the warnings that --strict turns into a failure
+    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict",
                            "--config-file", str(ROOT / "mkdocs.yml"), "--site-dir", str(site)],
                           cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    for page in ("index.html", "metrics/index.html",
+    for page in ("index.html", "metrics/index.html", "pipeline/index.html",
                  "api/index.html", "api/metrics/index.html", "api/compare/index.html"):
         assert (site / page).is_file(), page
     # the docstrings are rendered into the pages, sections and all
