@@ -131,6 +131,7 @@ class PointComparison:
         return self._ref_query[0] / self.diagonal
 
     def chamfer_l1(self) -> float:
+        """(mean test→ref + mean ref→test distance) / 2, in units of D."""
         return float((np.mean(self.test_to_ref) + np.mean(self.ref_to_test)) / 2)
 
     def normal_consistency(self) -> float:
@@ -141,9 +142,12 @@ class PointComparison:
         return float((np.mean(t2r) + np.mean(r2t)) / 2)
 
     def chamfer(self) -> float:
+        """Mean squared test→ref distance plus mean squared ref→test distance, in units of D²."""
         return float(np.mean(self.test_to_ref**2) + np.mean(self.ref_to_test**2))
 
     def fscore(self, tau: float = DEFAULT_TAU) -> float:
+        """Harmonic mean of precision and recall at ``tau`` (a fraction of D; strictly closer
+        counts)."""
         precision = float(np.mean(self.test_to_ref < tau))
         recall = float(np.mean(self.ref_to_test < tau))
         if precision + recall == 0:

@@ -128,6 +128,8 @@ def local_roughness(vertices, faces) -> np.ndarray:
 
 
 def perception_quantities(vertices, faces) -> MeshRoughness:
+    """One mesh's FMPD quantities (local roughness, lumped areas, total area, mean roughness)
+    from its vertices and faces."""
     v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
     k = np.abs(angle_defect(v, f))
     lap = cotan_laplacian(v, f)

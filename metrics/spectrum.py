@@ -79,6 +79,8 @@ class Conditioning:
 
     @classmethod
     def of(cls, faces_dropped: int, min_face_area_ratio: float, eigenvalues: np.ndarray):
+        """The conditioning record of a spectrum: faces dropped, smallest face-area ratio, and the
+        largest |eigenvalue| over the median one."""
         magnitudes = np.abs(eigenvalues)
         median = float(np.median(magnitudes)) if len(magnitudes) else 0.0
         ratio = float(magnitudes.max()) / median if median > 0 else float("inf")

@@ -55,6 +55,7 @@ class SpectrumCache:
         self.blocks = None if cache_dir is None else BlockStore(self.cache_dir / "blocks")
 
     def path_for(self, key: str) -> Path:
+        """The cache file of the spectrum with key ``key``."""
         return self.cache_dir / f"{key}.npz"
 
     def get_or_compute(self, mesh, operator: str = "cotan", max_vertices: int | None = None,
@@ -121,6 +122,8 @@ class BlockStore:
         return self.folder / f"{_block_digest(key)}.npz"
 
     def get(self, key: str):
+        """(eigenvalues, projections) of the stored block ``key``, or None when absent or
+        unreadable."""
         try:
             stored = _read_npz(self._path(key), ("eigenvalues", "projections"))
         except Exception:  # noqa: BLE001 - any unreadable file is solved again
@@ -135,6 +138,8 @@ class BlockStore:
 
     def put(self, key: str, eigenvalues: np.ndarray, projections: np.ndarray) -> None:
         # no fsync: a torn entry fails to load and is solved again
+        """Store a solved block's eigenvalues and projections under ``key`` (not synced: a torn
+        entry is solved again)."""
         _write_npz(self._path(key), {"eigenvalues": eigenvalues, "projections": projections},
                    durable=False)
 

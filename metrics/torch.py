@@ -100,6 +100,9 @@ class SAUCDLoss(nn.Module):
             self.reference_amplitudes = torch.tensor(np.asarray(amp, dtype=np.float64))
 
     def forward(self, vertices: torch.Tensor, reference_vertices: torch.Tensor | None = None) -> torch.Tensor:
+        """SAUCD of ``vertices`` (B, N, 3) or (N, 3) against ``reference_vertices`` (or the
+        reference given to the constructor): a scalar for unbatched input, else the batch's
+        values reduced by ``reduction`` (``"none"``: one per item)."""
         if not isinstance(vertices, torch.Tensor):
             raise ValueError(f"vertices must be a torch.Tensor, got {type(vertices).__name__}")
         unbatched = vertices.dim() == 2

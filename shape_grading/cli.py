@@ -60,6 +60,8 @@ def _user_error(exc: Exception) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``shape-grading`` command: run the subcommand of ``argv`` (default: the process's
+    arguments) and return its exit status (2 for bad input, with one line on stderr)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] in (["--version"], ["-V"]):
         print(version_text())

@@ -66,6 +66,8 @@ class InlineExecutor(Executor):
     """Runs each submitted call at once in the calling process; returns a finished Future."""
 
     def submit(self, fn, /, *args, **kwargs) -> Future:
+        """Run ``fn(*args, **kwargs)`` now, in this process; its result or exception in a done
+        Future."""
         future: Future = Future()
         try:
             future.set_result(fn(*args, **kwargs))
@@ -76,6 +78,9 @@ class InlineExecutor(Executor):
 
 @contextlib.contextmanager
 def local_executor(jobs: int | None = None, pool: Executor | None = None) -> Iterator[Executor]:
+    """A ``spawn`` pool of ``jobs`` workers (default: one per core; each with cores // jobs
+    BLAS threads), the calling process itself for one job, or ``pool`` when given (a run's
+    shared pool, left running)."""
     if pool is not None:
         yield pool
         return
@@ -114,6 +119,8 @@ def fresh_processes(jobs: int = 1, same_threads: bool = False) -> Iterator[Execu
 
 @contextlib.contextmanager
 def dask_executor(jobs: int | None = None, scheduler: str | None = None) -> Iterator[Executor]:
+    """A Dask client as executor: of the cluster at ``scheduler``, else of a local cluster of
+    ``jobs`` one-thread workers."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:

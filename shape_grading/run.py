@@ -232,6 +232,7 @@ def run(profile: str = "default", dataset=None, out=None, jobs: int | None = Non
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading run``, added to ``parser``."""
     parser.add_argument("--profile", default="default", choices=list(PROFILES),
                         help="dataset profile to build and its defaults (default: default)")
     add_selection_arguments(parser)
@@ -260,6 +261,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """``shape-grading run`` with the parsed ``args``; returns the exit status."""
     if args.dataset and (args.mesh or args.objects):
         raise ShapeGradingError("--mesh and --objects choose what is built; they cannot be "
                                 "combined with --dataset")

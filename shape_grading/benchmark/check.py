@@ -73,6 +73,7 @@ class Check:
 
     @property
     def failed(self) -> list[Row]:
+        """The required properties that failed."""
         return [r for r in self.rows if r.required and r.status == "FAIL"]
 
     def table(self) -> str:
@@ -297,6 +298,7 @@ def _direction(check: Check, metric, values: dict) -> None:
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading check-metric``, added to ``parser``."""
     parser.add_argument("name", help="the registered metric to check")
     parser.add_argument("--dataset", help="dataset folder (default: the quick profile's, "
                         f"built into {DEFAULT_DATASET} when absent)")
@@ -304,6 +306,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """``shape-grading check-metric`` with the parsed ``args``; returns the exit status."""
     check = check_metric(args.name, args.dataset, metric_modules=args.metric_module)
     print(check.table())
     for row in check.failed:

@@ -72,6 +72,8 @@ def pearson_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def spearman_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Spearman's rho of each row pair of 2-D arrays (average ranks for ties); NaN for a constant
+    row."""
     return pearson_rows(rankdata(x, axis=1), rankdata(y, axis=1))
 
 
@@ -112,6 +114,7 @@ ROWS = {"plcc": pearson_rows, "srocc": spearman_rows, "krocc": kendall_rows}
 
 
 def goodness(values, lower_is_better: bool) -> np.ndarray:
+    """A metric's values as goodness: −value for a lower-is-better metric, else the value."""
     values = np.asarray(values, dtype=float)
     return -values if lower_is_better else values
 
@@ -293,6 +296,8 @@ class _Cell:
 
 
 def resample_indices(seed: int, obj: str, n: int, n_boot: int) -> np.ndarray:
+    """(n_boot, n) bootstrap indices of an object's n meshes, seeded by ``seed``, the object's name
+    and n (the same resamples for every metric)."""
     rng = np.random.default_rng([seed, zlib.crc32(obj.encode()), n])
     return rng.integers(0, n, size=(n_boot, n))
 

@@ -91,6 +91,7 @@ class MeshTask:
         return reference_spectra, self.reference_path, operators, self.cache_dir
 
     def run(self) -> tuple[list[dict], list[float] | None]:
+        """Measure this mesh's metrics in the worker: its rows and its knot masses."""
         return measure_mesh(self)
 
     def failed(self, text: str) -> tuple[list[dict], None]:
@@ -262,6 +263,7 @@ def measure(dataset_dir, metrics="default", out=None, jobs=None, executor="local
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading measure``, added to ``parser``."""
     parser.add_argument("--dataset", required=True, help="dataset folder (with dataset.json)")
     parser.add_argument("--metrics", default="default", help=METRICS_HELP)
     parser.add_argument("--out", help="metrics CSV path (default DATASET/measure/metrics.csv)")
@@ -281,6 +283,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """``shape-grading measure`` with the parsed ``args``; returns the exit status."""
     if args.jobs is not None and args.jobs < 1:
         raise ShapeGradingError("--jobs must be at least 1")
     csv = measure(args.dataset, metrics=args.metrics, out=args.out, jobs=args.jobs,

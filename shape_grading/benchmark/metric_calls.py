@@ -62,6 +62,8 @@ def parse_metrics(spec) -> list[str]:
 
 
 def failure_text(exc: BaseException) -> str:
+    """The text a failed metric call leaves in the error column: ``unavailable: ...``, ``n/a:
+    ...``, or the exception's type and message."""
     if isinstance(exc, metrics.MetricUnavailable):
         return f"{UNAVAILABLE} {exc}"
     if isinstance(exc, metrics.MetricNotApplicable):

@@ -47,6 +47,9 @@ NOISE_GRID = np.geomspace(0.05, 5.0, 25)
 
 @dataclass
 class Plan:
+    """A study plan: per number of subjects, the split-half reliability of the scores and the 95 %
+    half-width of a metric's average SROCC (each with its standard error), and the subjects
+    needed for the target half-width."""
     noise: float
     subjects: tuple
     reliability: np.ndarray       # per N: mean split-half reliability (Spearman-Brown)
@@ -103,6 +106,7 @@ def simulate_studies(qualities, goodness, noise: float, subjects=SUBJECTS, reps:
 
 
 def halfwidth(values: np.ndarray) -> float:
+    """Half the width of the 2.5-97.5 percentile interval of ``values`` (NaNs ignored)."""
     lo, hi = np.nanpercentile(values, [2.5, 97.5])
     return float((hi - lo) / 2)
 
@@ -115,6 +119,8 @@ def _boot_se(values: np.ndarray, statistic, seed: int) -> float:
 
 def summarise(studies: dict[int, dict], target: float, seed: int = 0, noise: float = math.nan
               ) -> Plan:
+    """The :class:`Plan` of simulated studies (number of subjects → their reliabilities and SROCCs)
+    for a target half-width."""
     ns = tuple(sorted(studies))
     rel = np.array([np.nanmean(studies[n]["reliability"]) for n in ns])
     rel_se = np.array([_boot_se(studies[n]["reliability"], np.nanmean, seed) for n in ns])
@@ -202,6 +208,7 @@ def estimate_noise(pilot: list[np.ndarray], qualities, design: str = designs.DEF
 
 
 def table_text(plan: Plan, metric: str, design: str) -> str:
+    """The plan as a Markdown table, one row per number of subjects."""
     lines = [f"design {design}, noise {plan.noise:.3g}, metric {metric}, target half-width "
              f"{plan.target:g}",
              "| subjects | split-half reliability | 95 % half-width of SROCC | mean SROCC |",
@@ -217,6 +224,7 @@ def table_text(plan: Plan, metric: str, design: str) -> str:
 
 
 def figure(plan: Plan, path: Path, title: str) -> None:
+    """The plan's two panels (reliability, SROCC half-width against subjects) as a PNG at ``path``."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -269,6 +277,7 @@ def _dataset_inputs(dataset, metric: str, measure=None, oracle: str = "levels"):
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading plan-study``, added to ``parser``."""
     parser.add_argument("--dataset", required=True, help="dataset folder (its objects and meshes)")
     parser.add_argument("--pilot", help="pilot judgment database: estimate the observer noise "
                         "from its split-half agreement (else --noise)")
@@ -294,6 +303,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """``shape-grading plan-study`` with the parsed ``args``; returns the exit status."""
     if args.pilot and args.noise is not None:
         raise ShapeGradingError("give --pilot or --noise, not both")
     if not args.target_halfwidth > 0:

@@ -82,6 +82,8 @@ def _footer(values: pd.DataFrame, notes: pd.DataFrame, scope: str | None) -> str
 
 def markdown(tidy: pd.DataFrame, criterion: str, note: str | None = None,
              labels: dict | None = None, scope: str | None = None) -> str:
+    """The criterion's metric × object table in Markdown, the best value per column in bold, with
+    its footer."""
     values, notes = criterion_table(tidy, criterion)
     bold = best_mask(values)
     labels = labels or {}
@@ -105,6 +107,8 @@ def _tex(text: str) -> str:
 
 def latex(tidy: pd.DataFrame, criterion: str, note: str | None = None,
           labels: dict | None = None, scope: str | None = None) -> str:
+    """The criterion's metric × object table as a LaTeX table, the best value per column in bold,
+    the footer in its caption."""
     values, notes = criterion_table(tidy, criterion)
     bold = best_mask(values)
     labels = labels or {}
@@ -127,6 +131,8 @@ def latex(tidy: pd.DataFrame, criterion: str, note: str | None = None,
 
 def csv_text(tidy: pd.DataFrame, criterion: str, note: str | None = None,
              labels: dict | None = None) -> str:
+    """The criterion's metric × object table as CSV (n/a for undefined values) with an observers
+    column."""
     values, _ = criterion_table(tidy, criterion)
     out = values.rename(index=labels or {})
     out.index.name = "metric"

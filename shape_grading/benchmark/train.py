@@ -53,6 +53,7 @@ class ObjectData:
 
     @property
     def scored(self) -> np.ndarray:
+        """Which of the object's meshes have a human score."""
         return np.isfinite(self.human)
 
 
@@ -218,6 +219,7 @@ def train_weights(measure: str | Path, scores: str | Path, out: str | Path,
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading train-weights``, added to ``parser``."""
     parser.add_argument("--measure", required=True,
                         help="measure folder (or its metrics.csv) holding knot_masses.csv")
     parser.add_argument("--scores", required=True, help="human_scores.csv")
@@ -229,6 +231,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """``shape-grading train-weights`` with the parsed ``args``; returns the exit status."""
     doc = train_weights(args.measure, args.scores, args.out, args.epsilon)
     print(f"wrote {args.out}: loss {doc['fit']['loss_start']:.4f} -> "
           f"{doc['fit']['loss_final']:.4f} on {len(doc['objects'])} objects "

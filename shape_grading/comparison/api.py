@@ -295,6 +295,7 @@ def failed(result: dict) -> list[str]:
 
 
 def format_value(value) -> str:
+    """A metric value for the table: 6 significant digits, n/a for None."""
     return "n/a" if value is None else f"{value:.6g}"
 
 

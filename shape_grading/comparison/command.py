@@ -16,6 +16,7 @@ from .pairs import compare_pairs
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading compare``, added to ``parser``."""
     parser.add_argument("test", nargs="?", help="test mesh (e.g. your reconstruction)")
     parser.add_argument("reference", nargs="?", help="reference mesh (the ground truth)")
     parser.add_argument("--pairs", help="CSV of pairs (columns test, reference, optional name)")
@@ -42,6 +43,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """``shape-grading compare`` with the parsed ``args``; returns the exit status."""
     if args.saucd_resolution is not None and args.saucd_resolution < 4:
         raise ShapeGradingError("--saucd-resolution must be at least 4")
     settings = dict(samples=args.samples, seed=args.seed, saucd_weights=args.saucd_weights,

@@ -62,9 +62,12 @@ class PairTask:
     plugins: metrics.Bundle | None = None  # the batch's external metrics, for the worker
 
     def operators(self) -> set[tuple[str, str]]:
+        """The (operator, convention) of every spectrum the pair's metrics need."""
         return {saucd_spectrum(n) for n in self.metrics} - {None}
 
     def reference_call(self, operators: list) -> tuple:
+        """The call that computes the reference's spectra for ``operators`` (function and
+        arguments), shared by the pairs of one reference."""
         prepare = functools.partial(spectral_mesh, resolution=self.resolution,
                                     max_vertices=self.max_vertices,
                                     label="reference mesh")
@@ -72,14 +75,17 @@ class PairTask:
                 self.max_vertices)
 
     def row(self, metric: str, value=np.nan, seconds=0.0, error="", diagnostics="") -> dict:
+        """One output row of this pair for ``metric``."""
         return {"name": self.name, "test": self.test, "reference": self.reference,
                 "metric": metric, "value": np.nan if value is None else value,
                 "seconds": seconds, "error": error, "diagnostics": diagnostics}
 
     def failed(self, text: str) -> list[dict]:
+        """Every metric's row with the error ``text`` (the pair could not be scored)."""
         return [self.row(m, error=text) for m in self.metrics]
 
     def run(self) -> list[dict]:
+        """Score the pair in the worker: one row per metric."""
         try:
             metrics.restore(self.plugins)
             test, reference = load_mesh(self.test_path), load_mesh(self.reference_path)

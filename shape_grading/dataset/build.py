@@ -363,6 +363,7 @@ def selection(args: argparse.Namespace) -> dict:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``shape-grading build``, added to ``parser``."""
     parser.add_argument("--manifest", type=Path, default=None,
                         help="recipe file (default: the data_manifest.yaml shipped with the package)")
     parser.add_argument("--profile", default="default",
@@ -373,6 +374,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    """``shape-grading build`` with the parsed ``args``; returns the exit status."""
     out = args.out if args.out is not None else Path("out") / args.profile
     build_dataset(out, manifest=args.manifest, profile=args.profile, jobs=args.jobs,
                   **selection(args))

@@ -66,6 +66,7 @@ def _param(text: str) -> tuple[str, object]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``shape-grading distort``, added to ``parser``."""
     parser.add_argument("mesh", help="mesh file (for build's bytes: DATASET/reference/OBJECT.ply)")
     parser.add_argument("--kind", required=True, help=f"one of {', '.join(distortions.KINDS)}")
     parser.add_argument("--level", required=True, type=int, help="1..4")
@@ -81,6 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    """``shape-grading distort`` with the parsed ``args``; returns the exit status."""
     record = distort(args.mesh, args.kind, args.level, args.out, seed=args.seed, name=args.name,
                      params=dict(args.param), manifest=args.manifest, profile=args.profile)
     if record["noop"]:

@@ -71,6 +71,7 @@ class ObjectSpec:
     user: bool = False  # a --mesh object
 
     def to_json(self) -> dict:
+        """The object's entry as recorded in dataset.json."""
         return {"source": self.source, "faces": self.faces, "subdivide": self.subdivide,
                 "component": self.component, "remesh": self.remesh, "accept": list(self.accept)}
 
@@ -109,14 +110,17 @@ class Checker:
         self.file = file
 
     def fail(self, where: str, problem: str):
+        """Raise a ManifestError naming the file, the place in it and the problem."""
         raise ManifestError(f"{self.file.name}: {where}: {problem}" if where else f"{self.file.name}: {problem}")
 
     def mapping(self, value, where: str) -> Mapping:
+        """``value`` if it is a mapping, else a ManifestError."""
         if not isinstance(value, Mapping):
             self.fail(where, f"expected a mapping, got {_show(value)}")
         return value
 
     def number(self, value, where: str, kind: type, domain: str):
+        """``value`` as a finite number of ``kind`` in ``domain``, else a ManifestError."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(where, f"expected a number, got {_show(value)}")
         if value != value or value in (float("inf"), float("-inf")):
@@ -146,6 +150,8 @@ class Checker:
         return out
 
     def level_params(self, kind: str, level: int, value, where: str, partial: bool) -> dict:
+        """One level's parameters of ``kind``, checked against the kind's table (all of them unless
+        ``partial``, a profile's override)."""
         value = self.mapping(value, where)
         expected = PARAMETERS[kind]
         unknown = sorted(set(map(str, value)) - set(expected))
@@ -158,6 +164,8 @@ class Checker:
                 for n in expected if n in value}
 
     def kinds(self, value, where: str, partial: bool) -> dict[str, dict[int, dict]]:
+        """The distortions section: kind → level → parameters, every kind registered and every
+        level checked."""
         value = self.mapping(value, where)
         for kind in value:
             if kind not in PARAMETERS:
@@ -191,6 +199,7 @@ class Checker:
         return out
 
     def object_entry(self, value, where: str, partial: bool) -> dict:
+        """One object's entry (source and preparation steps), its keys and values checked."""
         value = self.mapping(value, where)
         unknown = sorted(set(map(str, value)) - OBJECT_KEYS)
         if unknown:

@@ -171,11 +171,13 @@ def _convert(src: Path, out: Path, rel: str, root: Path) -> dict:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``shape-grading import-official``, added to ``parser``."""
     parser.add_argument("path", type=Path, help="folder of the published release (user_study_mesh/, processed_data/)")
     parser.add_argument("--out", type=Path, default=Path("out/official"), help="dataset folder (default out/official)")
 
 
 def main(args: argparse.Namespace) -> int:
+    """``shape-grading import-official`` with the parsed ``args``; returns the exit status."""
     import_official(args.path, args.out)
     print(args.out / "dataset.json")
     return 0

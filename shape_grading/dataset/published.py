@@ -67,6 +67,7 @@ class SubjectFile:
 
     @property
     def mesh_points(self) -> dict[str, int]:
+        """Points per mesh, keyed by the mesh's dataset name."""
         return {f"{self.object}_{k}": p for k, p in self.points.items()}
 
 

@@ -37,6 +37,7 @@ def mesh_name(obj: str, kind: str, level: int) -> str:
 
 @dataclass(frozen=True)
 class MeshRecord:
+    """One distorted mesh of a dataset: its object, kind, level and file."""
     object: str
     kind: str
     level: int
@@ -44,6 +45,7 @@ class MeshRecord:
 
     @property
     def name(self) -> str:
+        """The mesh's name, ``{object}_{kind}_{level}``."""
         return mesh_name(self.object, self.kind, self.level)
 
 
@@ -68,14 +70,17 @@ class Dataset:
         ]
 
     def reference_path(self, obj: str) -> Path:
+        """The reference mesh file of object ``obj``; an unknown object is a ShapeGradingError."""
         try:
             return self.root / self.info["objects"][obj]["path"]
         except KeyError:
             raise ShapeGradingError(f"{self.root}: unknown object {obj!r}") from None
 
     def meshes_of(self, obj: str) -> list[MeshRecord]:
+        """The distorted meshes of object ``obj``, in build order."""
         return [m for m in self.meshes if m.object == obj]
 
     def reference(self, obj: str) -> trimesh.Trimesh:
+        """The reference mesh of object ``obj``, loaded."""
         return load_mesh(self.reference_path(obj))
 
