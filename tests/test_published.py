@@ -16,7 +16,7 @@ from shape_grading.study.subjects import export_subjects, import_subjects
 from shape_grading.study.scores import compute_scores
 from shape_grading.study.store import JudgmentStore
 from helpers.fake_study import play_random
-from test_store import dump
+from helpers.sqlite_rows import dump
 
 FIXTURES = Path(__file__).parent / "fixtures" / "published"
 FILES = sorted(FIXTURES.glob("*.json"))

@@ -13,18 +13,9 @@ import pytest
 from shape_grading.study import schema
 from shape_grading.study.store import SCHEMA_VERSION, JudgmentStore, StoreError
 from shape_grading.study.tournament import SwissTournament, TournamentError
+from helpers.sqlite_rows import dump
 
 NAMES = [f"cow_kind{k}_{lvl}" for k in range(7) for lvl in range(1, 5)]
-
-
-def dump(path):
-    """Every row of every table, read with plain sqlite3 (independent of the store)."""
-    con = sqlite3.connect(path)
-    tables = [r[0] for r in con.execute(
-        "SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")]
-    out = {t: con.execute(f"SELECT * FROM {t} ORDER BY rowid").fetchall() for t in tables}
-    con.close()
-    return out
 
 
 def play(store, sid, rng, until=None):

@@ -232,6 +232,7 @@ def screening():
     return load_benchmark("crowd_screening")
 
 
+@pytest.mark.slow
 def test_a_random_clicker_fails_catch_trials_and_scores_rejects_it(screening, one_object,
                                                                    tmp_path):
     db = tmp_path / "j.sqlite"

@@ -19,6 +19,7 @@ def dataset(tmp_path_factory):
     return make_dataset(tmp_path_factory.mktemp("load_dataset"), objects=("bunny", "cup"))
 
 
+@pytest.mark.slow
 def test_sigkill_mid_study_loses_no_acknowledged_judgment(dataset, tmp_path):
     r = bench.run_phase(dataset, tmp_path, n_subjects=SUBJECTS, kill_at=0.5)
     print(bench.summary("fault", r))
