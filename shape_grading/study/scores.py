@@ -116,6 +116,8 @@ def auto_thresholds(points: np.ndarray, null: np.ndarray, quantile: float = AUTO
 # ---- aggregation ------------------------------------------------------------------------
 @dataclass
 class Scores:
+    """The human scores of a judgment database: the table (``COLUMNS``), the ``human_scores.json``
+    sidecar, and each session's screening verdict (accepted, error)."""
     table: pd.DataFrame                      # COLUMNS
     sidecar: dict                            # human_scores.json
     verdicts: dict[int, tuple[bool, float]] = field(default_factory=dict)  # session → (accepted, error)
@@ -365,6 +367,7 @@ def scores(db, out=None, dataset=None, max_error=None, bootstrap=BOOTSTRAP, seed
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading scores``, added to ``parser``."""
     parser.add_argument("--db", required=True, help="judgment database (SQLite file)")
     parser.add_argument("--out", help="output folder (default: human/ beside the database)")
     parser.add_argument("--dataset", help="dataset folder: check every stored mesh name exists in it "
@@ -393,6 +396,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """``shape-grading scores`` with the parsed ``args``; returns the exit status."""
     result = scores(args.db, args.out, args.dataset, args.max_error, args.bootstrap, args.seed,
                     args.import_subjects, args.export_subjects, args.max_catch_failures,
                     args.min_response_ms, args.jobs)

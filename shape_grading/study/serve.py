@@ -20,6 +20,7 @@ from .server.recruitment import PLATFORMS
 
 
 def add_arguments(parser) -> None:
+    """The ``shape-grading study`` actions (``serve``) and their options, added to ``parser``."""
     sub = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
     serve_p = sub.add_parser("serve", help="serve the study page and its API (uvicorn)")
     serve_p.add_argument("--dataset", required=True, help="dataset folder (with dataset.json)")
@@ -151,6 +152,8 @@ def serve(dataset, db, host="127.0.0.1", port=8000, objects=None, render="diffus
 
 
 def main(args) -> int:
+    """``shape-grading study serve`` with the parsed ``args``: checks the options, then serves
+    until stopped; returns the exit status."""
     if not 0 < args.port < 65536:
         raise ShapeGradingError(f"--port must be in 1..65535, got {args.port}")
     objects = [o.strip() for o in args.objects.split(",") if o.strip()] if args.objects else None

@@ -101,6 +101,8 @@ def latent_quality(dataset: Dataset, oracle: str = "levels", measure=None) -> di
 
 def subject_label(oracle: str, noise: float, seed: int, index: int,
                   design: str = designs.DEFAULT) -> str:
+    """The label of simulated subject ``index`` of (oracle, noise, seed, design): running again
+    with the same values finds the same subjects."""
     tag = "" if design == designs.DEFAULT else f"design={design}:"
     return f"sim:{oracle}:noise={noise:g}:seed={seed}:{tag}{index}"
 
@@ -155,6 +157,7 @@ def simulate(dataset_dir, db_path, subjects: int, oracle: str = "levels", noise:
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading simulate``, added to ``parser``."""
     parser.add_argument("--dataset", required=True, help="dataset folder (its objects and meshes)")
     parser.add_argument("--db", required=True, help="judgment database (SQLite file; created if absent)")
     parser.add_argument("--subjects", type=int, required=True,
@@ -179,6 +182,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """``shape-grading simulate`` with the parsed ``args``; returns the exit status."""
     done = simulate(args.dataset, args.db, args.subjects, args.oracle, args.noise, args.seed,
                     args.measure, args.design)
     print(f"simulated observers: {done['subjects']} subjects, {done['sessions']} sessions played "

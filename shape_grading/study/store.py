@@ -138,6 +138,7 @@ class JudgmentStore:
 
     # ---- schema ---------------------------------------------------------------------------
     def schema_version(self) -> int:
+        """The schema version of the database file."""
         return self._version(self._con())
 
     def _version(self, con: sqlite3.Connection) -> int:
@@ -172,6 +173,7 @@ class JudgmentStore:
     # ---- subjects and sessions ----------------------------------------------------------
     def add_subject(self, *, label: str | None = None, simulated: bool = False,
                     age_band: str | None = None, gender: str | None = None) -> int:
+        """A new subject, in its own transaction; returns its id."""
         with self._write() as con:
             return self.insert_subject(con, label=label, simulated=simulated, age_band=age_band,
                                        gender=gender)
@@ -189,6 +191,7 @@ class JudgmentStore:
         return int(cur.lastrowid)
 
     def subject(self, subject_id: int) -> dict:
+        """The subject ``subject_id``'s row as a dict; StoreError when unknown."""
         row = self._con().execute("SELECT * FROM subjects WHERE id = ?", (subject_id,)).fetchone()
         if row is None:
             raise StoreError(f"unknown subject {subject_id!r}")
@@ -204,6 +207,8 @@ class JudgmentStore:
 
     @staticmethod
     def participant_label(platform: str, key: str) -> str:
+        """The label of a platform participant's subject: the platform and the first 16 characters
+        of their key."""
         return f"{platform}-{key[:16]}"
 
     def participant(self, platform: str, key: str) -> dict | None:
@@ -217,6 +222,8 @@ class JudgmentStore:
     @staticmethod
     def insert_participant(con: sqlite3.Connection, subject_id: int, platform: str, key: str,
                            fields: Mapping[str, str], secret_sha256: str | None = None) -> None:
+        """Record the platform participant ``key`` of ``subject_id`` with their URL ``fields`` (and
+        resume secret's SHA-256), in the caller's transaction."""
         con.execute("INSERT INTO participants (subject_id, platform, participant_key, fields,"
                     " created, secret_sha256) VALUES (?, ?, ?, ?, ?, ?)",
                     (subject_id, platform, key, json.dumps(dict(fields)), _now(), secret_sha256))
@@ -229,10 +236,12 @@ class JudgmentStore:
         return [dict(r, fields=json.loads(r["fields"])) for r in rows]
 
     def subjects(self) -> list[dict]:
+        """Every subject's row, in id order."""
         rows = self._con().execute("SELECT * FROM subjects ORDER BY id").fetchall()
         return [dict(r, simulated=bool(r["simulated"])) for r in rows]
 
     def count_subjects(self, simulated: bool = False) -> int:
+        """How many subjects there are, simulated or not."""
         return self._con().execute("SELECT COUNT(*) FROM subjects WHERE simulated = ?",
                                    (int(simulated),)).fetchone()[0]
 
@@ -252,6 +261,8 @@ class JudgmentStore:
 
     @staticmethod
     def touch_token(con: sqlite3.Connection, digest: str) -> None:
+        """Set the last use of the token with SHA-256 ``digest`` to now, in the caller's
+        transaction."""
         con.execute("UPDATE study_tokens SET last_used = ? WHERE token_sha256 = ?",
                     (_now(), digest))
 
@@ -276,6 +287,7 @@ class JudgmentStore:
             return self.expire_tokens(con, unused_since)
 
     def count_tokens(self) -> int:
+        """How many subject tokens are stored."""
         return self._con().execute("SELECT COUNT(*) FROM study_tokens").fetchone()[0]
 
     # ---- the opaque identifiers of the study page's meshes -------------------------------
@@ -485,6 +497,7 @@ class JudgmentStore:
     def insert_catch(con: sqlite3.Connection, session_id: int, position: int, mesh: str,
                      reference_left: bool, winner: str, correct: bool,
                      response_ms: float | None, client_response_ms: float | None = None) -> None:
+        """Record one catch trial of session ``session_id``, in the caller's transaction."""
         con.execute(
             "INSERT INTO catch_trials (session_id, position, mesh, reference_left, winner,"
             " correct, created, response_ms, client_response_ms)"

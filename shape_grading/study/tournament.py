@@ -72,6 +72,7 @@ class SwissTournament:
     # ---- queries -------------------------------------------------------------------------
     @property
     def complete(self) -> bool:
+        """True once every round has been played."""
         return self.round > self.rounds
 
     def pairs(self) -> list[tuple[str, str]]:

@@ -129,14 +129,17 @@ class Session(SwissTournament):
 
     @property
     def complete(self) -> bool:
+        """True once the session has made its budget of judgments."""
         return len(self.history) >= self.budget
 
     def pairs(self):
+        """The pairs of the current batch still to judge, within the budget (empty once complete)."""
         if self.complete:
             return []
         return self._batch[:self.budget - self._start]
 
     def bye(self):
+        """None: ASAP gives no mesh a bye."""
         return None
 
     def _next_round(self) -> None:

@@ -24,6 +24,8 @@ class Session(SwissTournament):
 
 
 def play(quality, noise: float, seeds, rounds: int, rng: np.random.Generator) -> np.ndarray:
+    """Sessions (one per seed) played at once, the pairs exactly as ``Session`` draws them;
+    (sessions, n, n) win counts."""
     quality = np.asarray(quality, float)
     n = len(quality)
     counts = np.zeros((len(seeds), n, n))

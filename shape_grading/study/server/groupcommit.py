@@ -27,6 +27,8 @@ class WriteFailed(Exception):
 
 
 class GroupCommit:
+    """The writer thread of one judgment store: ``run`` queues a write and returns once the
+    transaction holding it is committed (module docstring)."""
     def __init__(self, store: JudgmentStore, max_batch: int = MAX_BATCH):
         self.store, self.max_batch = store, max_batch
         self.epoch = 0
@@ -56,6 +58,7 @@ class GroupCommit:
         return await future
 
     def close(self) -> None:
+        """Stop the writer thread once the writes queued before are done (waits up to 30 s)."""
         if self._thread is not None:
             self._queue.put(None)
             self._thread.join(30)

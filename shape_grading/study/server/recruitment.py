@@ -82,6 +82,8 @@ def participant_fields(platform: str, query: Mapping[str, str]) -> dict[str, str
 
 
 def participant_id(platform: str, fields: Mapping[str, str]) -> str:
+    """The platform's participant ID among the URL ``fields`` (Prolific's PROLIFIC_PID, MTurk's
+    workerId, the generic pid)."""
     return fields[PLATFORMS[platform][0]]
 
 
@@ -104,10 +106,13 @@ def same_participant(platform: str, stored: Mapping[str, str], given: Mapping[st
 
 
 def new_completion_code() -> str:
+    """A random completion code of ``CODE_LENGTH`` characters of ``CODE_ALPHABET``."""
     return "".join(secrets.choice(CODE_ALPHABET) for _ in range(CODE_LENGTH))
 
 
 def check_completion_code(code: str) -> str:
+    """``code`` if it is 1 to ``MAX_ID_LENGTH`` letters, digits, '-' or '_', else a
+    ShapeGradingError naming --completion-code."""
     if not (_ID.fullmatch(code) and len(code) <= MAX_ID_LENGTH):
         raise ShapeGradingError(f"--completion-code must be 1 to {MAX_ID_LENGTH} letters, digits, "
                                 f"'-' or '_', got {code!r}")
@@ -123,4 +128,5 @@ def check_completion_url(url: str) -> str:
 
 
 def completion_link(url: str, code: str) -> str:
+    """The completion URL with ``{code}`` replaced by the URL-quoted ``code``."""
     return url.replace("{code}", quote(code, safe=""))

@@ -106,10 +106,13 @@ class StudyService:
         self._swept = clock()
 
     def close(self) -> None:
+        """Stop the writer thread (the writes queued before are committed first)."""
         self.writer.close()
 
     # ---- what the page is told at the start ------------------------------------------------
     def config(self) -> ConfigOut:
+        """What the page is told at the start: render style, objects, rounds, design, the
+        demographic choices, consent and the rest of the study's options."""
         o = self.options
         return ConfigOut(
             render=o.render, objects=self.objects, rounds=ROUNDS, design=o.design,
@@ -286,10 +289,13 @@ class StudyService:
 
     @staticmethod
     def active_session(mine: list[dict]) -> dict | None:
+        """The subject's session not yet complete (the last such), or None."""
         active = [s for s in mine if not s["complete"]]
         return active[-1] if active else None
 
     def next_object(self, subject_id: int, mine: list[dict]) -> str | None:
+        """The first object in the subject's order without a complete session, or None when all are
+        done."""
         done = {s["object"] for s in mine if s["complete"]}
         return next((o for o in self.order_for(subject_id) if o not in done), None)
 
@@ -495,6 +501,7 @@ class StudyService:
                 for p in self.store.participants()]
 
     def export(self) -> bytes:
+        """The admin export as a ZIP file's bytes (published per-subject files and human scores)."""
         return export.zip_bytes(self.store, self.dataset.root)
 
 

@@ -63,6 +63,7 @@ class Stimuli:
         return name if role == DISTORTED else None
 
     def ids(self, meshes) -> list[str]:
+        """The public ids of the distorted ``meshes``, in their order."""
         return [self.public[DISTORTED, m] for m in meshes]
 
     # ---- buffers ------------------------------------------------------------------------------
@@ -81,9 +82,12 @@ class Stimuli:
         return meshbuf.encode(load_mesh(record.path), *self.framing(record.object))
 
     def known(self, public_id: str) -> bool:
+        """Whether ``public_id`` is one of this study's mesh ids."""
         return public_id in self.named
 
     def etag(self, what: str) -> str:
+        """The HTTP ETag of the buffer ``what``: a hash of the buffer format's version,
+        dataset.json and ``what``."""
         key = f"{meshbuf.VERSION}:{self._sha}:{what}".encode()
         return '"' + hashlib.sha256(key).hexdigest()[:32] + '"'
 

@@ -26,6 +26,7 @@ def _now() -> _dt.datetime:
 
 
 def digest(token: str) -> str:
+    """The hex SHA-256 of ``token`` (what the database stores instead of the token)."""
     return hashlib.sha256(token.encode("utf-8")).hexdigest()
 
 
@@ -55,6 +56,7 @@ class Tokens:
         self.forget(JudgmentStore.expire_tokens(con, self.unused_since()))
 
     def forget(self, digests) -> None:
+        """Drop the cached lookups of the token ``digests`` (tokens that were expired or removed)."""
         for d in digests:
             self._known.pop(d, None)
 
