@@ -230,6 +230,7 @@ def _fast(args: list[str], title: str) -> list[str]:
     return args + extra
 
 
+@pytest.mark.slow   # about 25 s in all, 5-11 s for the largest recipes
 @pytest.mark.parametrize("title", sorted(recipes()))
 def test_a_recipe_runs_as_written(title, tmp_path, monkeypatch, capsys, clean_registry):
     monkeypatch.chdir(tmp_path)

@@ -12,6 +12,7 @@ from shape_grading.dataset.reader import Dataset
 from shape_grading.run import run
 from shape_grading.benchmark.metric_calls import parse_metrics
 from shape_grading.benchmark.train import objects_from_tables
+from helpers.tiny_report import KINDS, OBJECTS, tiny_dataset
 
 pytestmark = pytest.mark.slow
 
@@ -108,11 +109,9 @@ def test_second_run_is_up_to_date_and_prints_the_headline_table(quick_run, capsy
 
 def _measured_tiny(root):
     """The tiny report dataset plus an up-to-date measure folder with knot masses."""
-    from test_report import KINDS, OBJECTS, _dataset
-
     from shape_grading.fileio import write_json
 
-    dataset = _dataset(root / "dataset")
+    dataset = tiny_dataset(root / "dataset")
     rng = np.random.default_rng(5)
     rows, masses = [], []
     for obj in OBJECTS:
@@ -158,13 +157,15 @@ def test_run_prefers_a_judgment_database_then_the_datasets_human_scores(tmp_path
     assert md.splitlines()[0] == "## SROCC" and "simulated" not in index.read_text()
     assert not list(index.parent.glob("figures/*.png"))  # draw=False (run --no-figures)
     # 2. a judgment database with complete sessions wins (here from simulated subjects); with
-    # two jobs, one pool serves the run: the scores' fits (one per object) run on it
+    # two jobs, one pool serves the run: the scores' fits run on it (per object, the estimate,
+    # then its 200 bootstrap replicates in tasks of 25)
     simulate(dataset, out / "judgments.sqlite", 2, noise=0.2, seed=9)
     messages.clear()
     index = run("quick", dataset=dataset, out=out, progress=False, say=messages.append,
                 bootstrap=20, jobs=2, draw=False)
     assert any(m.startswith("scores: from the judgment database") for m in messages)
-    assert [(p.jobs, p.tasks) for p in counted_pools] == [(2, ["fit_with_bootstrap"] * 2)]
+    assert [(p.jobs, p.tasks) for p in counted_pools] == [
+        (2, ["fit_models"] * 2 + ["fit_replicates"] * 16)]
     md = (index.parent / "tables" / "srocc.md").read_text()
     assert md.splitlines()[0] == "## SROCC — simulated observers (2 subjects)"
     messages.clear()

@@ -6,7 +6,8 @@ A write is a function ``fn(con)`` run inside the writer's transaction, each in i
 (``synchronous=FULL``: on disk), so an answer sent after it survives a crash of the process.
 When a write raises, or the commit fails, the writes of that batch that were not committed get
 the error and :attr:`epoch` grows: callers keeping state that assumed those writes went through
-compare the epoch and drop that state (see ``Study`` in :mod:`shape_grading.study.app`).
+compare the epoch and drop that state (see
+:class:`~shape_grading.study.server.service.StudyService`).
 """
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import sqlite3
 import threading
 from typing import Any, Callable
 
-from .store import JudgmentStore
+from ..store import JudgmentStore
 
 MAX_BATCH = 1024
 
@@ -26,6 +27,8 @@ class WriteFailed(Exception):
 
 
 class GroupCommit:
+    """The writer thread of one judgment store: ``run`` queues a write and returns once the
+    transaction holding it is committed (module docstring)."""
     def __init__(self, store: JudgmentStore, max_batch: int = MAX_BATCH):
         self.store, self.max_batch = store, max_batch
         self.epoch = 0
@@ -55,6 +58,7 @@ class GroupCommit:
         return await future
 
     def close(self) -> None:
+        """Stop the writer thread once the writes queued before are done (waits up to 30 s)."""
         if self._thread is not None:
             self._queue.put(None)
             self._thread.join(30)
@@ -62,7 +66,7 @@ class GroupCommit:
 
     # ---- writer thread --------------------------------------------------------------------
     def _work(self) -> None:
-        con = self.store._con()  # the writer thread's own connection
+        con = self.store.connection()  # the writer thread's own connection
         while True:
             item = self._queue.get()
             if item is None:
