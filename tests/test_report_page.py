@@ -139,7 +139,7 @@ def test_a_partial_reading_a_key_its_builder_did_not_give_fails():
 
 
 def test_the_provenance_line_says_who_scored_and_how_many():
-    human = pd.DataFrame({"object": ["a", "a", "b"]})
+    human = pd.DataFrame({"object": ["a", "a", "b"], "kind": "noise", "level": [1, 2, 1]})
     scored = "3 meshes of 2 objects scored"
     imported = {"observers": "human", "source": "import-scores",
                 "tables": [{"name": "mos.csv", "sha256": "0" * 64}]}
@@ -157,3 +157,10 @@ def test_the_provenance_line_says_who_scored_and_how_many():
         "simulated and people — 4 simulated and 8 human subjects, 20 of 22")
     bare = {"observers": "simulated observers"}      # a scores table without its sidecar
     assert observers_line(bare, human) == {"kind": "simulated", "line": f"simulated — {scored}"}
+    # a mesh scored in two viewing conditions counts once; reference stimuli (level 0) apart
+    conditions = pd.concat([human.assign(condition=c) for c in ("near", "far")]
+                           + [pd.DataFrame({"object": ["a"], "kind": "noise", "level": 0,
+                                            "condition": "near"})])
+    assert observers_line(bare, conditions)["line"] == (
+        "simulated — 3 meshes and 1 reference stimulus of 2 objects scored, in 2 viewing "
+        "conditions")

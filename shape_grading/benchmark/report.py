@@ -144,7 +144,8 @@ def observers_line(provenance: dict, human: pd.DataFrame) -> dict:
     keys = human[["object", "kind", "level"]].drop_duplicates()
     references = int((keys["level"] == REFERENCE_LEVEL).sum())
     meshes = (f"{len(keys) - references} meshes "
-              + (f"and {references} reference stimuli " if references else "")
+              + (f"and {references} reference stimul{'us' if references == 1 else 'i'} "
+                 if references else "")
               + f"of {human['object'].nunique()} objects scored")
     if CONDITION in human:
         n = human[CONDITION].nunique()
