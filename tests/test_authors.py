@@ -45,7 +45,7 @@ def fixture_values(operator: str) -> pd.DataFrame:
 
 @pytest.mark.parametrize("operator", ["cotan", "topo"])
 def test_single_component_meshes_match_the_authors_code(operator):
-    """Issue 10's must-show: |ours − authors_float64| ≤ 1e-4 wherever the method defines the
+    """The agreement asked of the reimplementation: |ours − authors_float64| ≤ 1e-4 wherever the method defines the
     value (one component: no repeated eigenvalue whose basis the solver would choose)."""
     table = fixture_values(operator)
     single = table[table["components"] == 1]

@@ -199,7 +199,7 @@ def with_sliver_flap(mesh: trimesh.Trimesh, height: float = 1e-12) -> trimesh.Tr
 
 
 def test_a_sliver_face_does_not_merge_distinct_eigenvalues():
-    """Issue 10: the old rule (gap ≤ 1e-10·max λ) put 127 of these 301 eigenvalues in one cluster
+    """The old clustering rule (gap ≤ 1e-10·max λ) put 127 of these 301 eigenvalues in one cluster
     and flattened their amplitudes. The bunny has no symmetry, so every eigenvalue is simple: each
     amplitude must be its own eigenvector's, as dense eigh computes it."""
     mesh = with_sliver_flap(bunny(300))
