@@ -45,8 +45,9 @@ def fixture_values(operator: str) -> pd.DataFrame:
 
 @pytest.mark.parametrize("operator", ["cotan", "topo"])
 def test_single_component_meshes_match_the_authors_code(operator):
-    """The agreement asked of the reimplementation: |ours − authors_float64| ≤ 1e-4 wherever the method defines the
-    value (one component: no repeated eigenvalue whose basis the solver would choose)."""
+    """The agreement asked of the reimplementation: |ours − authors_float64| ≤ 1e-4 wherever
+    the method defines the value (one component: no repeated eigenvalue whose basis the solver
+    would choose)."""
     table = fixture_values(operator)
     single = table[table["components"] == 1]
     assert len(single) == 47
