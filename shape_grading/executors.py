@@ -8,7 +8,7 @@
 - ``local``: a ``ProcessPoolExecutor`` with the ``spawn`` start method. The machine's cores are
   divided between the workers: each worker's BLAS/OpenMP pools get ``cores // jobs`` threads
   (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` are set in the environment
-  the workers are spawned with, and again through ``threadpoolctl`` when it is installed).
+  the workers are spawned with, and again through ``threadpoolctl``).
 - ``dask``: ``distributed.Client.get_executor()``. With ``scheduler`` (``tcp://host:port``) it
   joins a running cluster; without, it starts a ``LocalCluster`` of ``jobs`` single-threaded worker
   processes for the duration. ``dask.distributed`` is an optional extra, imported only here.
@@ -40,10 +40,7 @@ def _limit_threads(threads: int) -> None:
     """Worker initializer: cap the BLAS/OpenMP thread pools at ``threads``."""
     for var in _THREAD_VARS:
         os.environ[var] = str(threads)
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return
+    from threadpoolctl import threadpool_limits
     threadpool_limits(threads)
 
 

@@ -5,9 +5,7 @@ tests start in (installed run, then ``slow``). Shared helpers that are not fixtu
 from __future__ import annotations
 
 import fcntl
-import importlib.util
 import os
-import sys
 from pathlib import Path
 from typing import Callable
 
@@ -138,16 +136,6 @@ def sphere_pair(tmp_path_factory) -> dict:
         forms[label] = {"path": str(path), "trimesh": mesh,
                         "arrays": (mesh.vertices.tolist(), mesh.faces.tolist())}
     return forms
-
-
-def load_benchmark(name: str):
-    """The module ``benchmarks/{name}.py`` (benchmarks are scripts, not a package)."""
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture

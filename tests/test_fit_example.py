@@ -1,21 +1,13 @@
 """examples/fit_with_saucd.py on a small mesh: the losses decrease and SAUCD of the fit improves."""
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
+from helpers.scripts import ROOT, load_script
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "fit_with_saucd.py"
-
-
-def load_example():
-    spec = importlib.util.spec_from_file_location("fit_with_saucd", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+EXAMPLE = ROOT / "examples" / "fit_with_saucd.py"
 
 
 def test_fit_example_runs_and_improves(capsys):
-    example = load_example()
+    example = load_script(EXAMPLE)
     results = example.main(["--faces", "600", "--steps", "40", "--lr", "2e-4", "--samples", "1500"])
     printed = capsys.readouterr().out
     assert "| saucd+chamfer |" in printed and "| chamfer |" in printed and "| noisy start |" in printed

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from conftest import load_benchmark
+from helpers.scripts import load_benchmark
 from helpers.study_api import SimClock, bearer, oracle, think
 from helpers.study_data import make_dataset
 from shape_grading.benchmark.report import rejections_note
