@@ -140,14 +140,14 @@ def test_the_bootstrap_of_objects_draws_whole_objects_as_documented():
         expected["plcc"].append(stats.pearsonr(x[rows], y[rows])[0])
         expected["srocc"].append(stats.spearmanr(x[rows], y[rows])[0])
         expected["krocc"].append(stats.kendalltau(x[rows], y[rows])[0])
-    tidy = pooled(part, [Group(ALL, lambda t: np.ones(len(t), bool))], n_boot=300, seed=7)
+    tidy = pooled(part, [Group(ALL, lambda t: np.ones(len(t), bool))], n_boot=300, seed=7,
+                  unit="objects")
     for criterion, values in expected.items():
         row = tidy[tidy.criterion == criterion].iloc[0]
         lo, hi = np.nanpercentile(values, [2.5, 97.5])
         assert (row.ci_low, row.ci_high) == pytest.approx((lo, hi), abs=1e-12), criterion
     # wider than the interval of the stimuli within objects here: the objects differ
-    within = pooled(part, [Group(ALL, lambda t: np.ones(len(t), bool))], n_boot=300, seed=7,
-                    unit="stimuli")
+    within = pooled(part, [Group(ALL, lambda t: np.ones(len(t), bool))], n_boot=300, seed=7)
     assert not np.allclose(within[["ci_low", "ci_high"]].fillna(0),
                            tidy[["ci_low", "ci_high"]].fillna(0))
     with pytest.raises(ShapeGradingError, match="one of objects, stimuli"):

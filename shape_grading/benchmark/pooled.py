@@ -285,7 +285,7 @@ def _left_out(group_kinds: set[str], metric: str, not_applicable: dict) -> str:
 
 
 def pooled(stimuli: pd.DataFrame, groups: list[Group], *, n_boot: int = 1000,
-           seed: int = 0, unit: str = "objects",
+           seed: int = 0, unit: str = "stimuli",
            not_applicable: dict[str, dict[str, str]] | None = None) -> pd.DataFrame:
     """The tidy pooled table: one row per group × metric × criterion (``COLUMNS``).
 
@@ -327,7 +327,7 @@ def pooled(stimuli: pd.DataFrame, groups: list[Group], *, n_boot: int = 1000,
     >>> srocc[["value", "n", "n_objects"]].round(4).to_dict("index")["all"]
     {'value': 0.8675, 'n': 8, 'n_objects': 2}
     >>> srocc.loc["all", ["ci_low", "ci_high"]].round(3).tolist()
-    [0.6, 1.0]
+    [0.287, 1.0]
     """
     if unit not in UNITS:
         raise ShapeGradingError(f"pooled bootstrap unit {unit!r}: one of {', '.join(UNITS)}")

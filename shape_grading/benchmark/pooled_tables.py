@@ -49,7 +49,7 @@ def _cells(tidy: pd.DataFrame, criterion: str) -> tuple[pd.DataFrame, pd.DataFra
     return text, best_mask(values)
 
 
-def caption(tidy: pd.DataFrame, n_boot: int, unit: str = "objects") -> str:
+def caption(tidy: pd.DataFrame, n_boot: int, unit: str = "stimuli") -> str:
     """What the pooled tables hold, in one sentence (sizes of the groups, the conditions, the
     bootstrap)."""
     blocks = _blocks(tidy)

@@ -204,7 +204,7 @@ class Conventions:
     condition: str | None = None
     reference_as_stimulus: bool = False
     kind_sets: tuple[pooled.KindSet, ...] = ()
-    pooled_unit: str = "objects"
+    pooled_unit: str = "stimuli"
 
     def record(self) -> dict:
         return {"reference_as_stimulus": self.reference_as_stimulus,
@@ -632,7 +632,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--kind-set", action="append", default=[], metavar="NAME=KIND,KIND",
                         help="a group of the pooled tables pooling those kinds; NAME=-KIND pools "
                         "every kind but KIND (e.g. noSimp=-Simp); repeatable")
-    parser.add_argument("--pooled-bootstrap", choices=pooled.UNITS, default="objects",
+    parser.add_argument("--pooled-bootstrap", choices=pooled.UNITS, default="stimuli",
                         help="what the pooled correlations' bootstrap resamples: 'objects' "
                         "(default: each drawn object brings all its stimuli) or 'stimuli' "
                         "within each object")
