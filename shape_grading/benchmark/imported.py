@@ -226,6 +226,7 @@ def import_values(table, dataset, name: str, lower_is_better: bool, measure=None
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading import-values``, added to ``parser``."""
     parser.add_argument("table", help="CSV, TSV or XLSX table: one row per distorted mesh")
     parser.add_argument("--dataset", required=True, help="dataset folder (with dataset.json)")
     parser.add_argument("--name", required=True, help="the metric's name in the tables")
@@ -256,6 +257,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """Run ``shape-grading import-values`` with the parsed ``args``; the exit status."""
     csv = import_values(args.table, args.dataset, args.name, args.lower_is_better,
                         args.measure, args.mesh_column,
                         (args.object_column, args.kind_column, args.level_column),

@@ -19,6 +19,7 @@ SOURCE = "import-scores"
 
 
 def is_imported(provenance: dict) -> bool:
+    """Whether the scores' sidecar ``provenance`` says they came from ``import-scores``."""
     return provenance.get("source") == SOURCE
 
 

@@ -75,6 +75,8 @@ def _heading(condition: str) -> str:
 
 def markdown(tidy: pd.DataFrame, criterion: str, note: str | None, labels: dict,
              footer: str) -> str:
+    """The pooled ``criterion`` table as Markdown: groups as columns, metrics as rows (named by
+    ``labels``), "value [low, high]" cells, one block per condition, ``footer`` below."""
     heading = f"## Pooled {TITLES.get(criterion, criterion)}" + (f" — {note}" if note else "")
     lines = [heading, ""]
     for condition, part in _blocks(tidy):
@@ -93,6 +95,8 @@ def markdown(tidy: pd.DataFrame, criterion: str, note: str | None, labels: dict,
 
 def latex(tidy: pd.DataFrame, criterion: str, note: str | None, labels: dict,
           footer: str) -> str:
+    """The pooled ``criterion`` table as a LaTeX ``table`` (booktabs), laid out as
+    :func:`markdown`, ``footer`` as its caption."""
     blocks = _blocks(tidy)
     columns = list(dict.fromkeys(tidy["group"]))
     title = f"Pooled {TITLES.get(criterion, criterion)}" + (f" ({note})" if note else "")
@@ -118,6 +122,8 @@ def latex(tidy: pd.DataFrame, criterion: str, note: str | None, labels: dict,
 
 
 def csv_text(tidy: pd.DataFrame, criterion: str, note: str | None, labels: dict) -> str:
+    """The pooled ``criterion`` table as CSV: one row per metric (and condition), a value, low
+    and high column per group."""
     frames = []
     blocks = _blocks(tidy)
     for condition, part in blocks:

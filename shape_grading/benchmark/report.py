@@ -207,6 +207,7 @@ class Conventions:
     pooled_unit: str = "stimuli"
 
     def record(self) -> dict:
+        """The conventions as ``report.json`` records them (its ``conventions``)."""
         return {"reference_as_stimulus": self.reference_as_stimulus,
                 "kind_sets": [{"name": k.name, "kinds": list(k.kinds),
                                "excluded": list(k.excluded)} for k in self.kind_sets],
@@ -591,6 +592,7 @@ def _counts(tidy: pd.DataFrame, bench: Benchmark) -> dict:
 
 
 def add_arguments(parser) -> None:
+    """The options of ``shape-grading report``, added to ``parser``."""
     parser.add_argument("--dataset", required=True, help="dataset folder")
     parser.add_argument("--measure", help="metrics table (default DATASET/measure/metrics.csv, "
                         "or OUT/measure/metrics.csv for a dataset that 'run' built in OUT/dataset)")
@@ -639,6 +641,7 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    """Run ``shape-grading report`` with the parsed ``args``; the exit status."""
     conventions = Conventions(args.conditions, args.condition, args.reference_as_stimulus,
                               tuple(pooled.KindSet.parse(k) for k in args.kind_set),
                               args.pooled_bootstrap)

@@ -52,10 +52,12 @@ class Mesh:
 
     @property
     def where(self) -> str:
+        """The table rows of this mesh, for messages (``TABLE: rows 6, 7``)."""
         return where(self.rows)
 
     @property
     def all_scores(self) -> list[float]:
+        """Every score of this mesh, over all conditions."""
         return [s for scores in self.scores.values() for s in scores]
 
 

@@ -47,6 +47,7 @@ class Lookup:
 
     @property
     def exact(self) -> bool:
+        """Whether the mesh was found at exactly the path the table gives."""
         return self.how == EXACT
 
 
@@ -131,6 +132,7 @@ class MeshLookup:
         return Lookup(value, None, None, reason=f"mesh {value!r} not found under {self.root}")
 
     def relative(self, path: Path) -> str:
+        """``path`` relative to the meshes' root (POSIX separators), or as given outside it."""
         try:
             return path.relative_to(self.root).as_posix()
         except ValueError:

@@ -57,6 +57,7 @@ class Mapping:
     id_regex: str | None = None      # or a regular expression with named groups
 
     def record(self) -> dict:
+        """The columns and options as ``dataset.json`` records them."""
         return {"reference": self.reference, "distorted": self.distorted, "score": self.score,
                 "object": self.object, "kind": self.kind, "level": self.level,
                 "condition": self.condition, "descending_levels": list(self.descending),
@@ -68,12 +69,14 @@ class Mapping:
 
 @dataclass(frozen=True)
 class Row:
+    """One row of a score table: its cells by column name, and where it is."""
     table: str       # file name of the table, for messages
     line: int        # line in that table (header = 1)
     values: dict
 
     @property
     def where(self) -> str:
+        """``TABLE: row N``, for messages."""
         return f"{self.table}: row {self.line}"
 
 

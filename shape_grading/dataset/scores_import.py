@@ -379,6 +379,7 @@ def _scale(text: str) -> tuple[float, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``shape-grading import-scores``, added to ``parser``."""
     parser.add_argument("tables", nargs="+", type=Path, metavar="TABLE",
                         help="CSV or XLSX table(s) of human scores, one row per rated stimulus "
                         "(several tables are read as one, e.g. the train and test lists of a fold)")
@@ -452,6 +453,7 @@ def mapping_from(args: argparse.Namespace) -> Mapping:
 
 
 def main(args: argparse.Namespace) -> int:
+    """Run ``shape-grading import-scores`` with the parsed ``args``; the exit status."""
     import_scores(args.tables, args.meshes, args.out, mapping_from(args), link=args.link,
                   overwrite=args.overwrite, skip_missing=args.skip_missing)
     for line in describe(args.out):

@@ -146,4 +146,5 @@ class IdPattern:
         return fields, None
 
     def record(self) -> dict:
+        """The pattern as ``dataset.json`` records it: its kind and text, and its fields."""
         return {self.kind: self.text, "fields": list(self.fields)}
