@@ -194,23 +194,27 @@ def _kendall_written_out(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndar
     return np.clip(out, -1.0, 1.0)
 
 
-def resampled(x: np.ndarray, y: np.ndarray, weights: np.ndarray) -> dict[str, np.ndarray]:
-    """criterion → PLCC, SROCC and KROCC of each resample given as ``weights`` (b, n) over the
-    rows (``x``, ``y``); NaN where a resample is constant on one side. Scored in chunks of
-    ``CHUNK_ELEMENTS`` weights."""
+def resampled(x: np.ndarray, y: np.ndarray, weights: np.ndarray,
+              criteria: tuple[str, ...] = BOOTSTRAP_CRITERIA) -> dict[str, np.ndarray]:
+    """criterion → the correlation (of ``criteria``: PLCC, SROCC and KROCC by default) of each
+    resample given as ``weights`` (b, n) over the rows (``x``, ``y``); NaN where a resample is
+    constant on one side. Scored in chunks of ``CHUNK_ELEMENTS`` weights."""
     n_boot = weights.shape[0]
-    out = {c: np.empty(n_boot) for c in BOOTSTRAP_CRITERIA}
+    out = {c: np.empty(n_boot) for c in criteria}
     step = max(1, CHUNK_ELEMENTS // max(1, x.size))
     for start in range(0, n_boot, step):
         w = weights[start:start + step]
         chunk = slice(start, start + step)
         constant = _constant(np.broadcast_to(x, w.shape), w) | _constant(
             np.broadcast_to(y, w.shape), w)
-        out["plcc"][chunk] = weighted_pearson(x, y, w, constant)
-        out["srocc"][chunk] = weighted_pearson(resampled_ranks(x, w), resampled_ranks(y, w), w,
-                                               constant)
-        out["krocc"][chunk] = (resampled_kendall(x, y, w) if x.size <= COUNTS_KENDALL_MAX
-                               else _kendall_written_out(x, y, w))
+        if "plcc" in out:
+            out["plcc"][chunk] = weighted_pearson(x, y, w, constant)
+        if "srocc" in out:
+            out["srocc"][chunk] = weighted_pearson(resampled_ranks(x, w), resampled_ranks(y, w),
+                                                   w, constant)
+        if "krocc" in out:
+            out["krocc"][chunk] = (resampled_kendall(x, y, w) if x.size <= COUNTS_KENDALL_MAX
+                                   else _kendall_written_out(x, y, w))
     return out
 
 
@@ -604,8 +608,8 @@ class Benchmark:
             x, y = cell.x[index], cell.y[index]
             idx = resample_indices(self.seed, obj, shared.size, self.n_boot)
             self._paired_cache[key] = (float(np.nan_to_num(f(x[None], y[None])[0])),
-                                       np.nan_to_num(resampled(x, y, counts(idx, x.size))
-                                                     [criterion]))
+                                       np.nan_to_num(resampled(x, y, counts(idx, x.size),
+                                                               (criterion,))[criterion]))
         return self._paired_cache[key]
 
     def kind_breakdown(self) -> pd.DataFrame:
