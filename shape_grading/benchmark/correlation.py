@@ -218,6 +218,20 @@ def resampled(x: np.ndarray, y: np.ndarray, weights: np.ndarray,
     return out
 
 
+def point_value(x: np.ndarray, y: np.ndarray, criterion: str) -> tuple[float, str]:
+    """(value, n/a reason or "") of ``criterion`` between the goodness ``x`` and the scores
+    ``y``: NaN with ``NA_FEW`` under ``MIN_MESHES`` rows, ``NA_CONSTANT`` for a constant side,
+    ``NA_FIT`` where the logistic fit fails."""
+    if x.size < MIN_MESHES:
+        return float("nan"), NA_FEW
+    if criterion == "plcc_logistic":
+        value = plcc_logistic(x, y)
+        constant = np.ptp(x) == 0 or np.ptp(y) == 0
+        return value, ("" if np.isfinite(value) else NA_CONSTANT if constant else NA_FIT)
+    value = float(ROWS[criterion](x[None], y[None])[0])
+    return value, ("" if np.isfinite(value) else NA_CONSTANT)
+
+
 def goodness(values, lower_is_better: bool) -> np.ndarray:
     """A metric's values as goodness: −value for a lower-is-better metric, else the value."""
     values = np.asarray(values, dtype=float)
@@ -510,14 +524,7 @@ class Benchmark:
     def _point_value(self, cell: _Cell, criterion: str) -> tuple[float, str]:
         if cell.undefined:
             return float("nan"), cell.undefined
-        if cell.x.size < MIN_MESHES:
-            return float("nan"), NA_FEW
-        if criterion == "plcc_logistic":
-            value = plcc_logistic(cell.x, cell.y)
-            constant = np.ptp(cell.x) == 0 or np.ptp(cell.y) == 0
-            return value, ("" if np.isfinite(value) else NA_CONSTANT if constant else NA_FIT)
-        value = float(ROWS[criterion](cell.x[None], cell.y[None])[0])
-        return value, ("" if np.isfinite(value) else NA_CONSTANT)
+        return point_value(cell.x, cell.y, criterion)
 
     def table(self, criteria=CRITERIA) -> pd.DataFrame:
         """The tidy table: one row per metric × (object | "average") × criterion."""

@@ -34,8 +34,8 @@ import numpy as np
 import pandas as pd
 from ..errors import ShapeGradingError
 from ..outputs import REFERENCE_LEVEL
-from .correlation import (CRITERIA, MIN_MESHES, NA_CONSTANT, NA_FEW, NA_FIT, NOT_APPLICABLE, ROWS,
-                          Benchmark, counts, plcc_logistic, resample_indices, resampled)
+from .correlation import (CRITERIA, MIN_MESHES, NOT_APPLICABLE, Benchmark, counts, point_value,
+                          resample_indices, resampled)
 
 COLUMNS = ["condition", "group", "metric", "criterion", "value", "n", "n_objects", "ci_low",
            "ci_high", "note"]
@@ -222,17 +222,6 @@ def not_applicable_kinds(measure: pd.DataFrame) -> dict[str, dict[str, str]]:
     return out
 
 
-def _point(x: np.ndarray, y: np.ndarray, criterion: str) -> tuple[float, str]:
-    if x.size < MIN_MESHES:
-        return float("nan"), NA_FEW
-    if criterion == "plcc_logistic":
-        value = plcc_logistic(x, y)
-        constant = np.ptp(x) == 0 or np.ptp(y) == 0
-        return value, ("" if np.isfinite(value) else NA_CONSTANT if constant else NA_FIT)
-    value = float(ROWS[criterion](x[None], y[None])[0])
-    return value, ("" if np.isfinite(value) else NA_CONSTANT)
-
-
 # ---------------------------------------------------------------- resamples as weights
 
 def stratified_indices(objects: np.ndarray, n_boot: int, seed: int) -> np.ndarray:
@@ -346,7 +335,7 @@ def pooled(stimuli: pd.DataFrame, groups: list[Group], *, n_boot: int = 1000,
             boots = (_boot(x, y, objects, n_boot, seed, unit)
                      if n_boot and x.size >= MIN_MESHES and not left_out else {})
             for criterion in CRITERIA:
-                value, note = (float("nan"), left_out) if left_out else _point(x, y, criterion)
+                value, note = (float("nan"), left_out) if left_out else point_value(x, y, criterion)
                 lo = hi = float("nan")
                 boot = boots.get(criterion)
                 if boot is not None and np.isfinite(boot).sum() >= max(1, n_boot // 2):
